@@ -1,0 +1,125 @@
+"""`anchordream ...`: the command line.
+
+User errors (:class:`anchordream.AnchorDreamError`) print one line and exit 2; ``--debug``
+shows the traceback instead. Stage commands live in ``anchordream/commands/`` and are
+attached here, one line each.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from . import __version__
+from .errors import AnchorDreamError
+
+app = typer.Typer(
+    name="anchordream",
+    help="Embodiment-aware robot data synthesis: expand demos, render the robot, dream the scene.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+out = Console()
+err = Console(stderr=True)
+
+_state = {"debug": False}
+
+
+def _version(value: bool) -> None:
+    if value:
+        print(f"anchordream {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                          help="Print the version and exit.")] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on errors.")] = False,
+) -> None:
+    _state["debug"] = debug
+
+
+@app.command()
+def plugins(
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+) -> None:
+    """List every plugin component: name, kind, distribution, version, status."""
+    from .plugins import get_manager
+
+    rows = get_manager().listing()
+    if as_json:
+        print(json.dumps(rows, indent=2))
+        return
+    table = Table(title="anchordream plugins")
+    for col in ("kind", "name", "distribution", "version", "status", "reason"):
+        table.add_column(col)
+    for r in rows:
+        style = {"ok": "green", "disabled": "yellow"}.get(r["status"], "red")
+        reason = r["reason"] or ""
+        if r["hint"]:
+            reason += f" -> {r['hint']}"
+        table.add_row(r["kind"], r["name"], r["distribution"] or "", r["version"] or "",
+                      f"[{style}]{r['status']}[/]", escape(reason))
+    out.print(table)
+
+
+@app.command()
+def validate(
+    manifest: Annotated[Path, typer.Argument(help="Task manifest (YAML).")],
+    no_plugins: Annotated[bool, typer.Option(
+        "--no-plugins", help="Check schema and files only (no plugin lookups).")] = False,
+) -> None:
+    """Check a manifest: schema, files that must exist, plugin names and parameters."""
+    from .manifest import check_plugins, load_manifest
+
+    m = load_manifest(manifest)
+    if not no_plugins:
+        check_plugins(m)
+    out.print(f"[green]ok[/] {manifest}: task {m.name!r}, embodiment {m.embodiment.name!r}, "
+              f"{len(m.expand.operators)} operator(s), renderer {m.render.renderer!r}, "
+              f"backbone {m.backbone.name!r}")
+
+
+@app.command()
+def schema() -> None:
+    """Print the manifest's JSON Schema (for editors)."""
+    from .manifest import manifest_schema
+
+    print(json.dumps(manifest_schema(), indent=2))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the app, turning user errors into one line and exit code 2."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except AnchorDreamError as exc:
+        if _state["debug"]:
+            raise
+        err.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
+        return exc.exit_code
+    except typer.Exit as exc:
+        return exc.exit_code
+    except typer.Abort:
+        err.print("aborted")
+        return 130
+    except Exception as exc:  # click's usage errors
+        import click
+
+        if isinstance(exc, click.exceptions.ClickException):
+            exc.show()
+            return exc.exit_code
+        raise
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,108 @@
+"""The plugin contract.
+
+Every plugin is a module named by an entry point in the ``anchordream`` group. It defines
+one or more of the hooks below, marked with :data:`anchordream.hookimpl`. Each hook is
+called once, when the plugin manager is first asked for that kind of component, with a
+``register`` callback::
+
+    register(name, factory, *, params=None, requires=(), description="")
+
+- ``name``: unique across all plugins of that kind (a duplicate is an error naming both
+  distributions).
+- ``factory``: the class or function that builds the component, or a ``"module:attr"``
+  string imported only when the component is first built, so that listing plugins never
+  imports torch, mujoco or pybullet.
+- ``params``: a pydantic model of the component's parameters; ``anchordream validate``
+  checks the manifest's parameters against it without building anything. When omitted, a
+  ``Params`` attribute of the factory is used if the factory is a class.
+- ``requires``: import names of the heavy dependencies (``["mujoco"]``); if one cannot be
+  found the component is listed as unavailable, with the pip command to fix it.
+
+Hook modules must stay light: no heavy import at module level.
+"""
+
+import pluggy
+
+PROJECT = "anchordream"
+
+hookspec = pluggy.HookspecMarker(PROJECT)
+hookimpl = pluggy.HookimplMarker(PROJECT)
+
+
+@hookspec
+def anchordream_register_embodiments(register):
+    """Register robot embodiments.
+
+    Called when an embodiment is first looked up. ``factory(**params)`` must return an
+    object with joint names and limits, ``fk``, ``ik``, collision checks and the robot
+    description a renderer loads (see ``anchordream.embodiment``).
+    """
+
+
+@hookspec
+def anchordream_register_renderers(register):
+    """Register robot-only renderers.
+
+    Called when a renderer is first looked up. ``factory(embodiment, **params)`` must return
+    an object that renders a joint trajectory from a list of cameras and returns per camera
+    RGB (T, H, W, 3) uint8, the robot mask (T, H, W) bool and depth in metres.
+    """
+
+
+@hookspec
+def anchordream_register_operators(register):
+    """Register trajectory operators for the expansion stage.
+
+    Called when an operator is first looked up. ``factory(**params)`` must return a callable
+    ``op(trajectories, context) -> trajectories`` that is deterministic for the random
+    generator in ``context`` and records its parameters in each trajectory's provenance.
+    """
+
+
+@hookspec
+def anchordream_register_backbones(register):
+    """Register video diffusion backbones.
+
+    Called when a backbone is first looked up. ``factory(**params)`` must return an object
+    that generates a video from a robot-only render video, a prompt, a trajectory and
+    generation settings (see ``anchordream.backbone``).
+    """
+
+
+@hookspec
+def anchordream_register_dataset_readers(register):
+    """Register readers of seed demonstrations (LeRobot, robomimic HDF5, ...).
+
+    Called when a reader is first looked up. ``factory(**params)`` must return an object
+    whose ``read(path)`` yields seed trajectories.
+    """
+
+
+@hookspec
+def anchordream_register_dataset_writers(register):
+    """Register writers of synthetic datasets.
+
+    Called when a writer is first looked up. ``factory(**params)`` must return an object
+    that writes generated episodes (videos, states, actions, task text) to ``path``.
+    """
+
+
+@hookspec
+def anchordream_register_executors(register):
+    """Register executors that run the pipeline's independent jobs (processes, Ray, ...).
+
+    Called when an executor is first looked up. ``factory(**params)`` must return an object
+    with ``map(fn, items, description)`` that returns results in the order of ``items``.
+    """
+
+
+#: kind name -> hook name; the order is the order ``anchordream plugins`` lists them in.
+KINDS = {
+    "embodiment": "anchordream_register_embodiments",
+    "renderer": "anchordream_register_renderers",
+    "operator": "anchordream_register_operators",
+    "backbone": "anchordream_register_backbones",
+    "dataset_reader": "anchordream_register_dataset_readers",
+    "dataset_writer": "anchordream_register_dataset_writers",
+    "executor": "anchordream_register_executors",
+}

@@ -1,0 +1,131 @@
+"""The task manifest: every bad input is one line naming the file, line and field."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from anchordream.cli import main
+from anchordream.errors import ManifestError
+from anchordream.manifest import check_plugins, load_manifest, manifest_schema
+
+from .conftest import TOY_MANIFEST
+
+
+def error_of(path, plugins=True) -> ManifestError:
+    with pytest.raises(ManifestError) as info:
+        m = load_manifest(path)
+        if plugins:
+            check_plugins(m)
+    return info.value
+
+
+def test_valid_manifest_resolves_relative_paths(write_manifest, toy_plugins):
+    path = write_manifest(TOY_MANIFEST)
+    m = load_manifest(path)
+    check_plugins(m)
+    assert m.seed.path == path.parent / "seed"
+    assert m.output.path == path.parent / "output"
+    assert m.backbone.generation.steps == 35 and m.backbone.generation.window == 189
+
+
+def test_malformed_yaml_names_line(write_manifest):
+    path = write_manifest("version: 1\nname: [unclosed\nseed: {}\n")
+    e = error_of(path)
+    assert e.file == str(path) and e.line == 3 and "invalid YAML" in str(e)
+
+
+def test_wrong_type_names_field_and_line(write_manifest):
+    path = write_manifest(TOY_MANIFEST.replace("operators:", "per_seed: many\n  operators:"))
+    e = error_of(path)
+    assert e.field == "expand.per_seed" and e.line == 16
+    assert "integer" in e.message and "'many'" in e.message
+    assert str(e).startswith(f"{path}:16 [expand.per_seed]: ")
+
+
+def test_unknown_key_lists_expected(write_manifest):
+    path = write_manifest(TOY_MANIFEST.replace("  renderer: toy", "  renderer: toy\n  fsp: 30"))
+    e = error_of(path)
+    assert e.field == "render.fsp" and e.line == 10
+    assert "unknown key 'fsp'" in e.message and "renderer, params" in e.message
+
+
+def test_unknown_top_level_key(write_manifest):
+    e = error_of(write_manifest(TOY_MANIFEST + "colour: blue\n"))
+    assert e.field == "colour" and "unknown key" in e.message
+
+
+def test_missing_required_field(write_manifest):
+    e = error_of(write_manifest(TOY_MANIFEST.replace("name: toy-task\n", "")))
+    assert e.field == "name" and "missing" in e.message
+
+
+def test_wrong_version(write_manifest):
+    e = error_of(write_manifest(TOY_MANIFEST.replace("version: 1", "version: 7")))
+    assert e.field == "version" and e.line == 1 and "version 1" in e.message
+
+
+def test_missing_file(write_manifest):
+    e = error_of(write_manifest(TOY_MANIFEST.replace("path: seed", "path: nowhere")))
+    assert e.field == "seed.path" and e.line == 5 and "not found" in e.message
+
+
+def test_missing_manifest_and_empty_manifest(tmp_path, write_manifest):
+    assert "manifest not found" in str(error_of(tmp_path / "absent.yaml"))
+    assert "empty" in str(error_of(write_manifest("")))
+    assert "mapping" in str(error_of(write_manifest("- a\n- b\n")))
+
+
+def test_duplicate_key(write_manifest):
+    e = error_of(write_manifest(TOY_MANIFEST + "name: again\n"))
+    assert e.field == "name" and "duplicate key" in e.message and "line 2" in e.message
+
+
+def test_unknown_plugin_name(write_manifest, toy_plugins):
+    e = error_of(write_manifest(TOY_MANIFEST.replace("renderer: toy", "renderer: toi")))
+    assert e.field == "render.renderer" and e.line == 9
+    assert "unknown renderer 'toi'" in e.message and "did you mean 'toy'" in e.message
+
+
+def test_unknown_operator_in_chain(write_manifest, toy_plugins):
+    e = error_of(write_manifest(TOY_MANIFEST.replace("name: time_rescale", "name: warp")))
+    assert e.field == "expand.operators[0].name" and e.line == 17
+
+
+def test_plugin_params_validated_by_the_plugin(write_manifest, toy_plugins):
+    e = error_of(write_manifest(TOY_MANIFEST.replace("speed: 0.5", "speed: -3")))
+    assert e.field == "expand.operators[0].params.speed" and e.line == 18
+    e = error_of(write_manifest(TOY_MANIFEST.replace("{size: 2}", "{size: 2, colour: red}")))
+    assert e.field == "render.params.colour" and "expected: size" in e.message
+
+
+def test_camera_needs_one_intrinsics_source(write_manifest, toy_plugins):
+    cam = "cameras:\n  - name: front\n    fovy: 45\n    intrinsics: {fx: 1, fy: 1, cx: 0, cy: 0}\n    position: [1, 0, 1]\n    look_at: [0, 0, 0]\n"
+    e = error_of(write_manifest(TOY_MANIFEST + cam))
+    assert e.field == "cameras[0]" and "exactly one of intrinsics, fovy or calibration" in e.message
+
+
+def test_cli_validate_exit_codes(write_manifest, toy_plugins, capsys):
+    good = write_manifest(TOY_MANIFEST)
+    assert main(["validate", str(good)]) == 0
+    bad = write_manifest(TOY_MANIFEST.replace("path: seed", "path: nowhere"), name="bad.yaml")
+    assert main(["validate", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "bad.yaml:5 [seed.path]" in err
+    with pytest.raises(ManifestError):
+        main(["--debug", "validate", str(bad)])
+
+
+def test_schema_is_json_schema(capsys):
+    assert main(["schema"]) == 0
+    schema = json.loads(capsys.readouterr().out)
+    assert schema["title"] == "AnchorDream task manifest"
+    assert {"version", "seed", "embodiment", "expand", "render", "backbone"} <= set(schema["properties"])
+    assert schema == json.loads(json.dumps(manifest_schema()))
+
+
+def test_version_flag(capsys):
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.startswith("anchordream 0.1.0")
