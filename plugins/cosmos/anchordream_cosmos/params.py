@@ -1,0 +1,29 @@
+"""The cosmos backbone's parameters (the manifest's ``backbone.params``); light, no torch."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class CosmosParams(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    model: Path = Field(description="local diffusers-format Cosmos-Predict2 Video2World folder")
+    lora: list[Path] = Field(default_factory=list, description="adapter folders, applied together")
+    lora_weights: list[float] | None = Field(None, description="one weight per adapter (default 1)")
+    merge_lora: bool = Field(False, description="fold the adapters into the weights (faster)")
+    device: str = Field("auto", description="auto (cuda if available), cpu, cuda, cuda:N")
+    dtype: Literal["auto", "float32", "bfloat16", "float16"] = Field(
+        "auto", description="auto: bfloat16 on a GPU, float32 on a CPU")
+    cpu_offload: bool = Field(False, description="keep models on the CPU until used (GPU only)")
+    vae_tiling: bool = Field(False, description="decode the VAE in tiles (less memory)")
+    anchor_init: Literal["copy", "zero"] = Field(
+        "copy", description="new render-channel weights when the folder holds a stock transformer")
+    trajectory_length: int = Field(512, ge=0, description="trajectory tokens when expanding a stock model")
+    use_trajectory: bool = Field(True, description="append trajectory tokens to the text tokens")
+    tile_mode: Literal["auto", "1xN", "2x2"] = "auto"
+    text_cache: Path | None = Field(None, description="folder caching T5 embeddings as safetensors")
+    max_sequence_length: int = Field(512, ge=1, description="T5 tokens per prompt")

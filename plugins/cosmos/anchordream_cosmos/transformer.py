@@ -1,0 +1,151 @@
+"""The anchored Cosmos-Predict2 transformer: the stock one plus the render and the trajectory.
+
+The robot-only render's latents are concatenated with the noisy latents along channels, so
+the patch embedding takes ``anchor_channels`` more inputs. Its new weights are either a copy
+of the noisy-latent weights (the public AnchorDream code) or zero (ControlNet style: the
+model starts out exactly as the pretrained one). ``anchor_init`` is stored in the config so
+a saved model says how it was made. Trajectory tokens from a :class:`TrajectoryEmbedder`
+are appended to the text tokens; ``trajectory_length=0`` builds no embedder.
+
+Channel order seen by the patch embedding: noisy latents, render latents, condition mask,
+padding mask (the stock model's last two stay last).
+"""
+
+from __future__ import annotations
+
+import torch
+from diffusers import CosmosTransformer3DModel
+from diffusers.configuration_utils import register_to_config
+
+from anchordream.errors import AnchorDreamError
+
+from .trajectory_embedder import FEATURE_DIM, TrajectoryEmbedder
+
+ANCHOR_INITS = ("copy", "zero")
+
+
+class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
+    @register_to_config
+    def __init__(
+        self,
+        in_channels: int = 33,
+        out_channels: int = 16,
+        num_attention_heads: int = 16,
+        attention_head_dim: int = 128,
+        num_layers: int = 28,
+        mlp_ratio: float = 4.0,
+        text_embed_dim: int = 1024,
+        adaln_lora_dim: int = 256,
+        max_size: tuple[int, int, int] = (128, 240, 240),
+        patch_size: tuple[int, int, int] = (1, 2, 2),
+        rope_scale: tuple[float, float, float] = (1.0, 3.0, 3.0),
+        concat_padding_mask: bool = True,
+        extra_pos_embed_type: str | None = None,
+        anchor_channels: int = 16,
+        anchor_init: str = "copy",
+        trajectory_length: int = 512,
+        trajectory_feature_dim: int = FEATURE_DIM,
+        # the parent's options for Cosmos 2.5 / Transfer, accepted so configs round-trip;
+        # from_stock refuses such models
+        use_crossattn_projection: bool = False,
+        crossattn_proj_in_channels: int = 1024,
+        encoder_hidden_states_channels: int = 1024,
+        controlnet_block_every_n: int | None = None,
+        img_context_dim_in: int | None = None,
+        img_context_num_tokens: int = 256,
+        img_context_dim_out: int = 2048,
+    ) -> None:
+        if anchor_init not in ANCHOR_INITS:
+            raise AnchorDreamError(f"anchor_init must be one of {ANCHOR_INITS}, got {anchor_init!r}")
+        if not 0 <= anchor_channels < in_channels - 1:
+            raise AnchorDreamError(
+                f"anchor_channels={anchor_channels} does not fit in_channels={in_channels} "
+                "(noisy latents + render latents + condition mask)")
+        super().__init__(
+            in_channels=in_channels, out_channels=out_channels, num_attention_heads=num_attention_heads,
+            attention_head_dim=attention_head_dim, num_layers=num_layers, mlp_ratio=mlp_ratio,
+            text_embed_dim=text_embed_dim, adaln_lora_dim=adaln_lora_dim, max_size=max_size,
+            patch_size=patch_size, rope_scale=rope_scale, concat_padding_mask=concat_padding_mask,
+            extra_pos_embed_type=extra_pos_embed_type, use_crossattn_projection=use_crossattn_projection,
+            crossattn_proj_in_channels=crossattn_proj_in_channels,
+            encoder_hidden_states_channels=encoder_hidden_states_channels,
+            controlnet_block_every_n=controlnet_block_every_n, img_context_dim_in=img_context_dim_in,
+            img_context_num_tokens=img_context_num_tokens, img_context_dim_out=img_context_dim_out,
+        )
+        # The parent's config registration overwrote ours with its own arguments only.
+        self.register_to_config(anchor_channels=anchor_channels, anchor_init=anchor_init,
+                                trajectory_length=trajectory_length,
+                                trajectory_feature_dim=trajectory_feature_dim)
+        self.trajectory_embedder = (
+            TrajectoryEmbedder(trajectory_feature_dim, trajectory_length, text_embed_dim)
+            if trajectory_length > 0 else None)
+        self._init_anchor_weights()
+
+    @property
+    def latent_channels(self) -> int:
+        return self.config.in_channels - 1 - self.config.anchor_channels
+
+    def _anchor_columns(self) -> tuple[slice, slice]:
+        """Columns of the patch embedding's weight for the noisy and the render latents."""
+        per_channel = self.patch_embed.proj.in_features // (self.config.in_channels
+                                                            + int(self.config.concat_padding_mask))
+        lat, anc = self.latent_channels, self.config.anchor_channels
+        return slice(0, lat * per_channel), slice(lat * per_channel, (lat + anc) * per_channel)
+
+    @torch.no_grad()
+    def _init_anchor_weights(self) -> None:
+        noisy, anchor = self._anchor_columns()
+        weight = self.patch_embed.proj.weight
+        if self.config.anchor_init == "zero":
+            weight[:, anchor] = 0
+        elif self.config.anchor_channels == self.latent_channels:
+            weight[:, anchor] = weight[:, noisy]
+
+    @classmethod
+    def from_stock(cls, stock: CosmosTransformer3DModel, *, anchor_init: str = "copy",
+                   trajectory_length: int = 512) -> AnchoredCosmosTransformer3DModel:
+        """Expand a pretrained stock transformer; every pretrained weight is kept as is."""
+        cfg = stock.config
+        if cfg.get("img_context_dim_in") or cfg.get("use_crossattn_projection") or cfg.get("controlnet_block_every_n"):
+            raise AnchorDreamError(
+                "only Cosmos-Predict2 Video2World transformers can be anchored; this one has image "
+                "context, a cross-attention projection or control blocks (Cosmos 2.5 / Transfer)")
+        latent = cfg.in_channels - 1
+        keys = ("out_channels", "num_attention_heads", "attention_head_dim", "num_layers", "mlp_ratio",
+                "text_embed_dim", "adaln_lora_dim", "max_size", "patch_size", "rope_scale",
+                "concat_padding_mask", "extra_pos_embed_type")
+        model = cls(in_channels=cfg.in_channels + latent, anchor_channels=latent, anchor_init=anchor_init,
+                    trajectory_length=trajectory_length, **{k: cfg[k] for k in keys})
+        if stock.dtype != model.dtype:
+            model.to(dtype=stock.dtype)
+        state = stock.state_dict()
+        old = state.pop("patch_embed.proj.weight")
+        missing, unexpected = model.load_state_dict(state, strict=False)
+        leftover = [k for k in missing if not k.startswith(("patch_embed.", "trajectory_embedder."))]
+        if leftover or unexpected:
+            raise AnchorDreamError(f"stock transformer does not match: missing {leftover}, unexpected {unexpected}")
+        with torch.no_grad():
+            new = model.patch_embed.proj.weight
+            noisy, anchor = model._anchor_columns()
+            new[:, noisy] = old[:, noisy]
+            new[:, anchor.stop:] = old[:, noisy.stop:]   # condition mask, padding mask
+            new[:, anchor] = old[:, noisy] if anchor_init == "copy" else 0
+        return model.eval()
+
+    def forward(self, hidden_states: torch.Tensor, timestep: torch.Tensor,
+                encoder_hidden_states: torch.Tensor, anchor_latents: torch.Tensor | None = None,
+                trajectory: torch.Tensor | None = None, trajectory_mask: torch.Tensor | None = None,
+                **kwargs):
+        """``anchor_latents`` (B, anchor_channels, T, H, W): the render's normalised latents;
+        ``trajectory`` (B, L, feature_dim) with ``trajectory_mask`` (B, L), or None for none."""
+        if self.config.anchor_channels:
+            if anchor_latents is None:
+                raise AnchorDreamError("this anchored transformer needs the render's latents (anchor_latents)")
+            hidden_states = torch.cat([hidden_states, anchor_latents.to(hidden_states.dtype)], dim=1)
+        if trajectory is not None:
+            if self.trajectory_embedder is None:
+                raise AnchorDreamError("this transformer has no trajectory embedder (trajectory_length=0); "
+                                       "generate without a trajectory")
+            tokens = self.trajectory_embedder(trajectory, trajectory_mask).to(encoder_hidden_states.dtype)
+            encoder_hidden_states = torch.cat([encoder_hidden_states, tokens], dim=1)
+        return super().forward(hidden_states, timestep, encoder_hidden_states, **kwargs)
