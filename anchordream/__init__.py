@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from . import embodiment as _embodiment_module  # noqa: F401  (first, so the function below wins the name)
 from .errors import AnchorDreamError, ManifestError, PluginError
 from .hookspecs import hookimpl
 from .manifest import Manifest, load_manifest

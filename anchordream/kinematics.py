@@ -1,0 +1,321 @@
+"""Kinematics of one robot with pinocchio: FK, Jacobians, IK, trajectory IK, collisions.
+
+The arm model is pinocchio's reduced model of the URDF with every non-arm joint (the
+fingers) locked, so ``q`` is exactly the arm joints, in the order given. Named frames
+(``flange``, ``tcp``, a camera mount) are added to that model as operational frames.
+
+IK is Levenberg-Marquardt damped least squares on the frame error expressed in the frame
+itself (position error ``R^T (p* - p)``, rotation error ``log3(R^T R*)``), with weights on
+position and orientation, projected onto the joint limits after every step. A warm start
+(the previous waypoint) makes it converge in one or two steps along a trajectory; from a
+far seed it may need random restarts (``restarts``), drawn from a generator seeded by the
+caller so results repeat. It never returns a wrong ``q``: on failure ``q`` is ``None`` and
+``reason`` says why (``best_q`` holds the closest configuration found, for diagnosis).
+
+Collisions use the URDF's collision geometry through coal on the full model (fingers set
+from the gripper opening): self-collision between links that are not adjacent and not in
+the allowed list, and contact with the table, a half-space below ``z = table_height``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import AnchorDreamError
+
+TABLE = "table"
+
+
+class KinematicsError(AnchorDreamError):
+    """A robot description pinocchio cannot use as an arm."""
+
+
+@dataclass
+class IKResult:
+    """``q`` is ``None`` unless ``success``; errors are metres and radians at ``best_q``."""
+
+    q: np.ndarray | None
+    success: bool
+    reason: str
+    pos_err: float
+    rot_err: float
+    iterations: int = 0
+    best_q: np.ndarray | None = field(default=None, repr=False)
+
+
+@dataclass
+class TrajectoryIKResult:
+    """``q`` (T, n) is ``None`` unless every waypoint succeeded within the joint-step bound."""
+
+    q: np.ndarray | None
+    success: bool
+    reason: str
+    failed_step: int | None
+    pos_err: np.ndarray
+    rot_err: np.ndarray
+    iterations: int = 0
+
+
+def _placement(xyz: Sequence[float], rpy: Sequence[float]) -> pin.SE3:
+    return pin.SE3(pin.rpy.rpyToMatrix(*map(float, rpy)), np.asarray(xyz, dtype=float))
+
+
+class Kinematics:
+    """FK / IK / collision for the arm joints ``joint_names`` of ``urdf``."""
+
+    def __init__(self, urdf: Path, joint_names: Sequence[str],
+                 frames: dict[str, tuple[str, Sequence[float], Sequence[float]]], *,
+                 name: str = "robot", package_dirs: Sequence[Path] = (),
+                 gripper_joints: Sequence[str] = (), allowed_pairs: Sequence[tuple[str, str]] = (),
+                 table_ignore: Sequence[str] = ()):
+        self.name, self.urdf = name, Path(urdf)
+        self.package_dirs = [str(p) for p in (*package_dirs, self.urdf.parent)]
+        self.full = pin.buildModelFromUrdf(str(self.urdf))
+        for j in self.full.joints[1:]:
+            if j.nq != 1 or j.nv != 1:
+                raise KinematicsError(f"{name}: joint {self.full.names[j.id]} has {j.nq} coordinates; "
+                                      "only revolute and prismatic joints are supported")
+        keep = set(joint_names)
+        lock = [self.full.getJointId(n) for n in self.full.names[1:] if n not in keep]
+        self.model = pin.buildReducedModel(self.full, lock, pin.neutral(self.full))
+        # the reduced model orders joints as the kinematic tree does; q follows joint_names
+        order = [self.model.idx_qs[self.model.getJointId(n)] for n in joint_names]
+        if order != list(range(len(joint_names))):
+            raise KinematicsError(f"{name}: list the arm joints in kinematic-tree order: "
+                                  f"{', '.join(self.model.names[1:])}")
+        self.n = self.model.nq
+        self.lower = self.model.lowerPositionLimit.copy()
+        self.upper = self.model.upperPositionLimit.copy()
+        for fname, (link, xyz, rpy) in frames.items():
+            self._add_frame(self.model, fname, link, _placement(xyz, rpy))
+        self.data = self.model.createData()  # after the frames: Data is sized for them
+        self._frame_ids: dict[str, int] = {}
+        self._gripper_joints = list(gripper_joints)
+        self._allowed = {frozenset(p) for p in allowed_pairs}
+        self._table_ignore = set(table_ignore)
+        self._collision: tuple | None = None
+
+    @staticmethod
+    def _add_frame(model: pin.Model, name: str, link: str, offset: pin.SE3) -> None:
+        parent = model.frames[model.getFrameId(link)]
+        model.addFrame(pin.Frame(name, parent.parentJoint, model.getFrameId(link),
+                                 parent.placement * offset, pin.FrameType.OP_FRAME))
+
+    def frame_id(self, frame: str) -> int:
+        fid = self._frame_ids.get(frame)
+        if fid is None:
+            if not self.model.existFrame(frame):
+                raise KinematicsError(f"{self.name}: unknown frame {frame!r}")
+            # a named frame shadows a link of the same name: take the last one added
+            fid = max(i for i, f in enumerate(self.model.frames) if f.name == frame)
+            self._frame_ids[frame] = fid
+        return fid
+
+    # -- forward kinematics -----------------------------------------------------------------
+    def fk(self, q: np.ndarray, frame: str) -> np.ndarray:
+        fid = self.frame_id(frame)
+        if q.ndim == 2:
+            return np.stack([self.fk(qi, frame) for qi in q])
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, fid).homogeneous
+
+    def jacobian(self, q: np.ndarray, frame: str) -> np.ndarray:
+        return pin.computeFrameJacobian(self.model, self.data, q, self.frame_id(frame),
+                                        pin.LOCAL_WORLD_ALIGNED)
+
+    # -- inverse kinematics -----------------------------------------------------------------
+    def _solve(self, target: pin.SE3, q0: np.ndarray, fid: int, w: np.ndarray, pos_tol: float,
+               rot_tol: float, max_iters: int, check_rot: bool) -> tuple[np.ndarray, float, float, int, bool]:
+        """Levenberg-Marquardt from ``q0``; returns (q, pos_err, rot_err, iterations, converged)."""
+        model, data, lower, upper = self.model, self.data, self.lower, self.upper
+        eye = np.eye(self.n)
+        q = np.minimum(np.maximum(q0, lower), upper)
+        err = np.empty(6)
+        pe = re = math.inf
+        for it in range(max_iters + 1):
+            pin.computeJointJacobians(model, data, q)
+            dM = pin.updateFramePlacement(model, data, fid).actInv(target)
+            err[:3] = dM.translation
+            err[3:] = pin.log3(dM.rotation)
+            pe = math.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2)
+            re = math.sqrt(err[3] ** 2 + err[4] ** 2 + err[5] ** 2)
+            if pe <= pos_tol and (re <= rot_tol or not check_rot):
+                return q, pe, re, it, True
+            if it == max_iters:
+                break
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+            JtW = J.T * w
+            we = w * err
+            # Sugihara's damping: the squared weighted error plus a small bias keeps steps
+            # short far from the target and Gauss-Newton fast close to it
+            lam = 0.5 * float(err @ we) + 1e-6
+            dq = np.linalg.solve(JtW @ J + lam * eye, JtW @ err)
+            q = np.minimum(np.maximum(q + dq, lower), upper)
+        return q, pe, re, max_iters, False
+
+    def ik(self, T: np.ndarray, q_seed: np.ndarray, frame: str, *, pos_weight: float = 1.0,
+           rot_weight: float = 1.0, pos_tol: float = 1e-4, rot_tol: float = 1e-3,
+           max_iters: int = 60, restarts: int = 0, seed: int = 0) -> IKResult:
+        """Solve for ``frame`` at ``T`` from ``q_seed``; ``rot_weight=0`` solves position only.
+
+        ``restarts`` random in-limit seeds are tried, in order, if the first solve fails.
+        """
+        fid = self.frame_id(frame)
+        target = pin.SE3(T[:3, :3], T[:3, 3]) if not isinstance(T, pin.SE3) else T
+        w = np.array([pos_weight] * 3 + [rot_weight] * 3, dtype=float)
+        check_rot = rot_weight > 0
+        rng = None
+        best = None
+        total = 0
+        for attempt in range(restarts + 1):
+            if attempt == 0:
+                q0 = q_seed
+            else:
+                rng = rng or np.random.default_rng(seed)
+                q0 = rng.uniform(self.lower, self.upper)
+            q, pe, re, its, ok = self._solve(target, q0, fid, w, pos_tol, rot_tol, max_iters, check_rot)
+            total += its
+            if ok:
+                return IKResult(q.copy(), True, "ok", pe, re, total, q.copy())
+            if best is None or pe + 0.1 * re < best[1] + 0.1 * best[2]:
+                best = (q.copy(), pe, re)
+        q, pe, re = best
+        at_limit = [self.model.names[j + 1] for j in range(self.n)
+                    if q[j] <= self.lower[j] + 1e-6 or q[j] >= self.upper[j] - 1e-6]
+        why = (f"joint(s) {', '.join(at_limit)} at their limits" if at_limit
+               else "no convergence (target out of reach or near a singularity)")
+        reason = (f"{self.name}: IK for {frame!r} did not converge after {restarts + 1} attempt(s): "
+                  f"{why}; closest {pe * 1000:.2f} mm / {math.degrees(re):.2f} deg")
+        return IKResult(None, False, reason, pe, re, total, q)
+
+    def ik_trajectory(self, poses: np.ndarray, q_seed: np.ndarray, frame: str, *,
+                      max_joint_step: float | np.ndarray = 0.5, pos_weight: float = 1.0,
+                      rot_weight: float = 1.0, pos_tol: float = 1e-4, rot_tol: float = 1e-3,
+                      max_iters: int = 60, restarts: int = 8, seed: int = 0) -> TrajectoryIKResult:
+        """Follow ``poses`` (T, 4, 4); each waypoint is warm-started from the last two.
+
+        Only the first waypoint may use random restarts; afterwards a step larger than
+        ``max_joint_step`` (rad, scalar or per joint) is a branch flip and fails the trajectory.
+        """
+        fid = self.frame_id(frame)
+        w = np.array([pos_weight] * 3 + [rot_weight] * 3, dtype=float)
+        check_rot = rot_weight > 0
+        n_steps = len(poses)
+        out = np.empty((n_steps, self.n))
+        pos_err, rot_err = np.full(n_steps, np.nan), np.full(n_steps, np.nan)
+        first = self.ik(poses[0], q_seed, frame, pos_weight=pos_weight, rot_weight=rot_weight,
+                        pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, restarts=restarts, seed=seed)
+        pos_err[0], rot_err[0] = first.pos_err, first.rot_err
+        if not first.success:
+            return TrajectoryIKResult(None, False, f"waypoint 0: {first.reason}", 0, pos_err, rot_err,
+                                      first.iterations)
+        out[0] = first.q
+        total = first.iterations
+        step_bound = np.broadcast_to(np.asarray(max_joint_step, dtype=float), (self.n,))
+        for k in range(1, n_steps):
+            # constant-velocity extrapolation: the next solution is usually closer to it
+            guess = out[k - 1] if k == 1 else 2 * out[k - 1] - out[k - 2]
+            target = pin.SE3(poses[k, :3, :3], poses[k, :3, 3])
+            q, pe, re, its, ok = self._solve(target, guess, fid, w, pos_tol, rot_tol, max_iters, check_rot)
+            total += its
+            pos_err[k], rot_err[k] = pe, re
+            if not ok and k > 1:  # the extrapolation may overshoot at a turn: retry from the last q
+                q, pe, re, its, ok = self._solve(target, out[k - 1], fid, w, pos_tol, rot_tol, max_iters, check_rot)
+                total += its
+                pos_err[k], rot_err[k] = pe, re
+            if not ok:
+                return TrajectoryIKResult(
+                    None, False, f"{self.name}: waypoint {k}: IK did not converge "
+                    f"({pe * 1000:.2f} mm / {math.degrees(re):.2f} deg off); the path leaves the "
+                    "reachable workspace or the joint limits", k, pos_err, rot_err, total)
+            jump = np.abs(q - out[k - 1])
+            if np.any(jump > step_bound):
+                j = int(np.argmax(jump - step_bound))
+                return TrajectoryIKResult(
+                    None, False, f"{self.name}: waypoint {k}: joint {self.model.names[j + 1]} would jump "
+                    f"{jump[j]:.3f} rad (> {step_bound[j]:.3f}): a branch flip; slow the path down or "
+                    "change it", k, pos_err, rot_err, total)
+            out[k] = q
+        return TrajectoryIKResult(out, True, "ok", None, pos_err, rot_err, total)
+
+    def reachable(self, T: np.ndarray, q_home: np.ndarray, frame: str, *, restarts: int = 16,
+                  seed: int = 0, **options) -> IKResult:
+        return self.ik(T, q_home, frame, restarts=restarts, seed=seed, **options)
+
+    # -- collisions -------------------------------------------------------------------------
+    def _collision_model(self) -> tuple:
+        if self._collision is not None:
+            return self._collision
+        import coal
+
+        full = self.full
+        geom = pin.buildGeomFromUrdf(full, str(self.urdf), pin.GeometryType.COLLISION,
+                                     package_dirs=self.package_dirs)
+
+        def link_of(obj) -> str:
+            return full.frames[obj.parentFrame].name
+
+        geom.addAllCollisionPairs()
+        # adjacent bodies (one pinocchio joint the parent of the other's) touch by design
+        skip = []
+        for cp in geom.collisionPairs:
+            a, b = geom.geometryObjects[cp.first], geom.geometryObjects[cp.second]
+            ja, jb = a.parentJoint, b.parentJoint
+            if (full.parents[ja] == jb or full.parents[jb] == ja
+                    or frozenset((link_of(a), link_of(b))) in self._allowed):
+                skip.append((cp.first, cp.second))
+        for first, second in skip:
+            geom.removeCollisionPair(pin.CollisionPair(first, second))
+        table = pin.GeometryObject(TABLE, 0, 0, pin.SE3.Identity(),
+                                   coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0))
+        table_id = geom.addGeometryObject(table)
+        table_pairs = []
+        for i, obj in enumerate(geom.geometryObjects[:table_id]):
+            if link_of(obj) not in self._table_ignore and obj.parentJoint != 0:
+                geom.addCollisionPair(pin.CollisionPair(i, table_id))
+                table_pairs.append(len(geom.collisionPairs) - 1)
+        gdata = geom.createData()
+        fdata = full.createData()
+        arm_idx = [full.idx_qs[full.getJointId(n)] for n in self.model.names[1:]]
+        finger_idx = [full.idx_qs[full.getJointId(n)] for n in self._gripper_joints]
+        self._collision = (geom, gdata, fdata, table_id, table_pairs, arm_idx, finger_idx, link_of)
+        return self._collision
+
+    def _full_q(self, q: np.ndarray, fingers: np.ndarray) -> np.ndarray:
+        geom, gdata, fdata, table_id, table_pairs, arm_idx, finger_idx, _ = self._collision_model()
+        qf = pin.neutral(self.full)
+        qf[arm_idx] = q
+        qf[finger_idx] = fingers
+        return qf
+
+    def _prepare(self, q: np.ndarray, fingers: np.ndarray, table_height: float | None) -> tuple:
+        geom, gdata, fdata, table_id, table_pairs, *_ = self._collision_model()
+        geom.geometryObjects[table_id].placement = pin.SE3(
+            np.eye(3), np.array([0.0, 0.0, table_height or 0.0]))
+        for k in table_pairs:
+            gdata.activeCollisionPairs[k] = table_height is not None
+        pin.updateGeometryPlacements(self.full, fdata, geom, gdata, self._full_q(q, fingers))
+        return geom, gdata
+
+    def collisions(self, q: np.ndarray, fingers: np.ndarray, table_height: float | None) -> list[tuple[str, str]]:
+        geom, gdata = self._prepare(q, fingers, table_height)
+        pin.computeCollisions(geom, gdata, False)
+        link_of = self._collision[-1]
+        hits = []
+        for k, cp in enumerate(geom.collisionPairs):
+            if gdata.activeCollisionPairs[k] and gdata.collisionResults[k].isCollision():
+                a, b = geom.geometryObjects[cp.first], geom.geometryObjects[cp.second]
+                pair = (link_of(a) if a.name != TABLE else TABLE, link_of(b) if b.name != TABLE else TABLE)
+                if pair not in hits:
+                    hits.append(pair)
+        return hits
+
+    def in_collision(self, q: np.ndarray, fingers: np.ndarray, table_height: float | None) -> bool:
+        geom, gdata = self._prepare(q, fingers, table_height)
+        return bool(pin.computeCollisions(geom, gdata, True))
