@@ -1,0 +1,11 @@
+"""MuJoCo renderer plugin: registered lazily, so listing plugins never imports mujoco."""
+
+from anchordream import hookimpl
+from anchordream.renderer import RendererParams
+
+
+@hookimpl
+def anchordream_register_renderers(register):
+    register("mujoco", "anchordream_mujoco.render:MujocoRenderer", params=RendererParams,
+             requires=["mujoco"],
+             description="MuJoCo OpenGL renderer of the embodiment's MJCF (headless EGL/OSMesa)")

@@ -1,0 +1,249 @@
+"""Robot-only rendering with MuJoCo's OpenGL renderer, offscreen and headless.
+
+The embodiment's MJCF is loaded as is; its visual-only geoms (contype = conaffinity = 0)
+are drawn, or every geom if it has none, never a floor plane; only MuJoCo's default visible
+groups (0-2) are shown; model lights are switched off and a neutral headlight follows the
+camera.
+
+Cameras: MuJoCo's free camera cannot express an OpenCV K, so after ``mjv_updateScene`` the
+scene's GL camera is overwritten: position, forward (OpenCV +z) and up (OpenCV -y), and a
+frustum whose top/bottom come from fy and cy and whose centre comes from cx. MuJoCo sets
+the frustum's left/right from the viewport's aspect ratio, which only fits square pixels:
+for fx != fy the view is drawn at width W * fy / fx and resampled to W columns.
+
+One ``mjr_render`` gives RGB and depth together; per-link segmentation is a second pass
+with MuJoCo's id colours.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from anchordream.camera import CameraSpec
+from anchordream.errors import AnchorDreamError
+from anchordream.gl import select_gl_backend
+from anchordream.renderer import Renderer
+
+select_gl_backend()
+
+import mujoco  # noqa: E402  (the GL backend must be chosen before this import)
+
+#: MuJoCo's geom groups drawn by default; collision geoms conventionally live in 3+
+VISIBLE_GROUPS = (0, 1, 2)
+HIDDEN_GROUP = 5
+
+
+def merged_obj(path: Path) -> Path:
+    """``path`` itself, or a cached copy with its objects merged into one.
+
+    MuJoCo's OBJ decoder keeps only the first object (``o``/``g``) of a file, so a visual
+    mesh exported in parts (pybullet's Panda link5, link6, hand) would lose most of its
+    faces. OBJ indices are global to the file, so dropping the object lines merges them.
+    """
+    text = path.read_text(errors="replace")
+    lines = text.splitlines()
+    if sum(line.startswith(("o ", "g ")) for line in lines) <= 1:
+        return path
+    digest = hashlib.sha1(text.encode()).hexdigest()[:16]
+    cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "anchordream" / "obj"
+    out = cache / f"{path.stem}-{digest}.obj"
+    if not out.exists():
+        cache.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(out.name + f".{os.getpid()}.tmp")
+        tmp.write_text("\n".join(line for line in lines if not line.startswith(("o ", "g ", "usemtl ", "mtllib "))))
+        tmp.replace(out)
+    return out
+
+
+def load_model(path: Path) -> mujoco.MjModel:
+    """Compile the MJCF with every multi-object OBJ mesh merged (see :func:`merged_obj`)."""
+    spec = mujoco.MjSpec.from_file(str(path))
+    mesh_dir = path.parent / (spec.compiler.meshdir or "")
+    for mesh in spec.meshes:
+        if mesh.file.lower().endswith(".obj"):
+            file = Path(mesh.file) if Path(mesh.file).is_absolute() else mesh_dir / mesh.file
+            if file.is_file():
+                mesh.file = str(merged_obj(file))
+    with warnings.catch_warnings():
+        # texture coordinates are never used: the robot is drawn in its material colours
+        warnings.filterwarnings("ignore", message=".*texture coordinate")
+        return spec.compile()
+
+
+class MujocoRenderer(Renderer):
+    name = "mujoco"
+
+    def __init__(self, embodiment, background=(0, 0, 0), segmentation: bool = True):
+        super().__init__(embodiment, background, segmentation)
+        path = embodiment.mjcf_path
+        try:
+            self.model = load_model(Path(path))
+        except Exception as exc:
+            raise AnchorDreamError(f"mujoco cannot load {path} for {embodiment.name}: "
+                                   f"{str(exc).splitlines()[0]}") from None
+        m = self.model
+        self.data = mujoco.MjData(m)
+        self._arm_qpos = self._qpos_addresses(self.arm_joints)
+        self._finger_qpos = self._qpos_addresses(self.finger_joints)
+        body_names = [m.body(i).name for i in range(m.nbody)]
+        self.link_names = body_names[1:]
+        # robot-only: hide the floor, and collision geoms when the model has visual-only ones
+        floor = np.isin(m.geom_type, [mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD])
+        visual = (m.geom_contype == 0) & (m.geom_conaffinity == 0) & ~floor
+        hidden = floor | (~visual if visual.any() else np.zeros_like(floor))
+        m.geom_group[hidden] = HIDDEN_GROUP
+        # geom id -> link index (segmentation); geoms on the world body belong to the base
+        self._geom_link = np.maximum(m.geom_bodyid - 1, 0).astype(np.int16)
+        m.light_active[:] = 0
+        m.vis.headlight.active = 1
+        m.vis.headlight.ambient[:] = 0.4
+        m.vis.headlight.diffuse[:] = 0.6
+        m.vis.headlight.specular[:] = 0.1
+        self._near = float(m.vis.map.znear * m.stat.extent)
+        self._far = float(m.vis.map.zfar * m.stat.extent)
+        self._option = mujoco.MjvOption()
+        self._option.geomgroup[:] = 0
+        self._option.geomgroup[list(VISIBLE_GROUPS)] = 1
+        self._perturb = mujoco.MjvPerturb()
+        self._free_camera = mujoco.MjvCamera()
+        self._scene = mujoco.MjvScene(m, maxgeom=max(1000, 2 * m.ngeom))
+        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
+                     mujoco.mjtRndFlag.mjRND_SKYBOX, mujoco.mjtRndFlag.mjRND_FOG,
+                     mujoco.mjtRndFlag.mjRND_HAZE):
+            self._scene.flags[flag] = 0
+        self._gl = None
+        self._context = None
+        self._buffer_size = (0, 0)
+        self._scene_stale = True
+        self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    def _qpos_addresses(self, names: list[str]) -> np.ndarray:
+        addresses = []
+        for name in names:
+            jid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if jid < 0:
+                raise AnchorDreamError(
+                    f"{self.embodiment.mjcf_path} has no joint {name!r} (embodiment "
+                    f"{self.embodiment.name}); the MJCF must use the URDF's joint names")
+            addresses.append(self.model.jnt_qposadr[jid])
+        return np.asarray(addresses, dtype=int)
+
+    # -- GL ------------------------------------------------------------------------------
+    def _prepare(self, cameras: list[CameraSpec]) -> None:
+        width = max(self._view_width(c) for c in cameras)
+        height = max(c.height for c in cameras)
+        if width <= self._buffer_size[0] and height <= self._buffer_size[1]:
+            return
+        self._free_gl()
+        self.model.vis.global_.offwidth = max(width, self._buffer_size[0])
+        self.model.vis.global_.offheight = max(height, self._buffer_size[1])
+        try:
+            self._gl = mujoco.GLContext(self.model.vis.global_.offwidth, self.model.vis.global_.offheight)
+            self._gl.make_current()
+        except Exception as exc:
+            raise AnchorDreamError(
+                f"cannot create a headless OpenGL context ({type(exc).__name__}: {exc}); on a CPU "
+                "install libegl-mesa0 or libosmesa6 (apt-get install), or choose one with "
+                "ANCHORDREAM_GL=egl|osmesa") from None
+        self._context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        self._buffer_size = (self.model.vis.global_.offwidth, self.model.vis.global_.offheight)
+
+    @staticmethod
+    def _view_width(camera: CameraSpec) -> int:
+        return max(1, round(camera.width * camera.fy / camera.fx))
+
+    def _free_gl(self) -> None:
+        if self._context is not None:
+            self._context.free()
+            self._context = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
+
+    def close(self) -> None:
+        self._free_gl()
+        self._buffer_size = (0, 0)
+
+    # -- engine steps ----------------------------------------------------------------------
+    def _set_configuration(self, arm: np.ndarray, fingers: np.ndarray) -> None:
+        self.data.qpos[self._arm_qpos] = arm
+        self.data.qpos[self._finger_qpos] = fingers
+        mujoco.mj_kinematics(self.model, self.data)
+        self._scene_stale = True
+
+    def _link_pose(self, link: str) -> np.ndarray:
+        body = self.link_names.index(link) + 1
+        T = np.eye(4)
+        T[:3, :3] = self.data.xmat[body].reshape(3, 3)
+        T[:3, 3] = self.data.xpos[body]
+        return T
+
+    def _set_camera(self, camera: CameraSpec, T: np.ndarray, view_width: int) -> None:
+        f = camera.fy
+        cx = camera.cx * view_width / camera.width
+        n = self._near
+        for gl_camera in self._scene.camera:  # both eyes; mono rendering averages them
+            gl_camera.pos[:] = T[:3, 3]
+            gl_camera.forward[:] = T[:3, 2]
+            gl_camera.up[:] = -T[:3, 1]
+            # pixel centres at integer coordinates: the image spans [-0.5, W - 0.5]
+            gl_camera.frustum_center = n * ((view_width - 1) / 2 - cx) / f
+            gl_camera.frustum_width = n * view_width / (2 * f)
+            gl_camera.frustum_top = n * (camera.cy + 0.5) / f
+            gl_camera.frustum_bottom = -n * (camera.height - 0.5 - camera.cy) / f
+            gl_camera.frustum_near = n
+            gl_camera.frustum_far = self._far
+            gl_camera.orthographic = 0
+
+    def _draw(self, camera: CameraSpec, T_base_camera: np.ndarray, rgb: np.ndarray,
+              depth: np.ndarray, segmentation: np.ndarray | None) -> None:
+        m, scene, ctx = self.model, self._scene, self._context
+        if self._scene_stale:
+            mujoco.mjv_updateScene(m, self.data, self._option, self._perturb, self._free_camera,
+                                   mujoco.mjtCatBit.mjCAT_ALL, scene)
+            self._scene_stale = False
+        width, height = self._view_width(camera), camera.height
+        self._set_camera(camera, T_base_camera, width)
+        viewport = mujoco.MjrRect(0, 0, width, height)
+        key = (width, height)
+        if key not in self._buffers:
+            self._buffers[key] = (np.empty((height, width, 3), np.uint8), np.empty((height, width), np.float32))
+        rgb_buf, depth_buf = self._buffers[key]
+        mujoco.mjr_render(viewport, scene, ctx)
+        mujoco.mjr_readPixels(rgb_buf, depth_buf, viewport, ctx)
+        columns = None if width == camera.width else \
+            np.clip(np.round((np.arange(camera.width) + 0.5) * width / camera.width - 0.5), 0, width - 1).astype(int)
+        # GL rows run bottom-up
+        src_rgb, src_depth = rgb_buf[::-1], depth_buf[::-1]
+        if columns is not None:
+            src_rgb, src_depth = src_rgb[:, columns], src_depth[:, columns]
+        rgb[:] = src_rgb
+        near, far = self._near, self._far
+        background = src_depth >= 1.0
+        np.divide(near * far, far - src_depth * (far - near), out=depth)
+        depth[background] = 0
+        if segmentation is not None:
+            scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 1
+            scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 1
+            try:
+                mujoco.mjr_render(viewport, scene, ctx)
+                mujoco.mjr_readPixels(rgb_buf, None, viewport, ctx)
+            finally:
+                scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 0
+                scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 0
+            ids = rgb_buf[::-1].astype(np.int32)
+            if columns is not None:
+                ids = ids[:, columns]
+            segid = ids[..., 0] | (ids[..., 1] << 8) | (ids[..., 2] << 16)  # segid + 1, 0 = background
+            lookup = np.full(scene.ngeom + 2, -1, np.int16)
+            for i in range(scene.ngeom):
+                g = scene.geoms[i]
+                if g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
+                    lookup[g.segid + 1] = self._geom_link[g.objid]
+            segmentation[:] = lookup[np.minimum(segid, scene.ngeom + 1)]

@@ -1,0 +1,118 @@
+"""Robot-only rendering with PyBullet's TinyRenderer: pure CPU, no OpenGL at all.
+
+The embodiment's URDF is loaded in a private DIRECT client with a fixed base at the origin
+(the robot base frame). Cameras become PyBullet's OpenGL-style matrices here: the view
+matrix is the inverse of the camera pose with y and z flipped (OpenGL looks down -z with
+y up), and the projection matrix is built from K directly, principal point included, with
+OpenCV's pixel-centre convention. Depth comes back from the depth buffer, linearised to
+metres along the optical axis; the object-and-link segmentation gives the robot mask and
+per-link labels, and the background is painted black from it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from anchordream.camera import CameraSpec, invert_pose
+from anchordream.errors import AnchorDreamError
+from anchordream.renderer import Renderer
+
+import pybullet
+
+#: OpenCV camera axes -> OpenGL camera axes (x right, y up, looking down -z)
+CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
+NEAR, FAR = 0.01, 20.0
+
+
+def projection_matrix(camera: CameraSpec, near: float = NEAR, far: float = FAR) -> np.ndarray:
+    """OpenGL projection (row-major 4x4) of a pinhole K, pixel centres at integers."""
+    W, H = camera.width, camera.height
+    P = np.zeros((4, 4))
+    P[0, 0] = 2 * camera.fx / W
+    P[0, 2] = 1 - (2 * camera.cx + 1) / W
+    P[1, 1] = 2 * camera.fy / H
+    P[1, 2] = (2 * camera.cy + 1) / H - 1
+    P[2, 2] = -(far + near) / (far - near)
+    P[2, 3] = -2 * far * near / (far - near)
+    P[3, 2] = -1
+    return P
+
+
+def view_matrix(T_base_camera: np.ndarray) -> np.ndarray:
+    """OpenGL view matrix (row-major 4x4) of an OpenCV camera pose."""
+    return invert_pose(T_base_camera @ CV_TO_GL)
+
+
+class PybulletRenderer(Renderer):
+    name = "pybullet"
+
+    def __init__(self, embodiment, background=(0, 0, 0), segmentation: bool = True):
+        super().__init__(embodiment, background, segmentation)
+        self._client = pybullet.connect(pybullet.DIRECT)
+        c = self._client
+        path = embodiment.urdf_path
+        try:
+            self._robot = pybullet.loadURDF(str(path), useFixedBase=True, physicsClientId=c)
+        except pybullet.error as exc:
+            self.close()
+            raise AnchorDreamError(f"pybullet cannot load {path} for {embodiment.name}: {exc}") from None
+        joints, links = {}, [pybullet.getBodyInfo(self._robot, physicsClientId=c)[0].decode()]
+        for i in range(pybullet.getNumJoints(self._robot, physicsClientId=c)):
+            info = pybullet.getJointInfo(self._robot, i, physicsClientId=c)
+            joints[info[1].decode()] = i
+            links.append(info[12].decode())
+        #: segmentation label = PyBullet link index + 1 (the base is link -1)
+        self.link_names = links
+        self._joint_index = {}
+        for name in [*self.arm_joints, *self.finger_joints]:
+            if name not in joints:
+                self.close()
+                raise AnchorDreamError(f"{path} has no joint {name!r} (embodiment {embodiment.name}); "
+                                       f"joints: {', '.join(joints)}")
+            self._joint_index[name] = joints[name]
+        self._arm_index = [self._joint_index[n] for n in self.arm_joints]
+        self._finger_index = [self._joint_index[n] for n in self.finger_joints]
+
+    def close(self) -> None:
+        if getattr(self, "_client", None) is not None:
+            pybullet.disconnect(physicsClientId=self._client)
+            self._client = None
+
+    def _set_configuration(self, arm: np.ndarray, fingers: np.ndarray) -> None:
+        c = self._client
+        for index, value in zip(self._arm_index, arm):
+            pybullet.resetJointState(self._robot, index, float(value), physicsClientId=c)
+        for index, value in zip(self._finger_index, fingers):
+            pybullet.resetJointState(self._robot, index, float(value), physicsClientId=c)
+
+    def _link_pose(self, link: str) -> np.ndarray:
+        index = self.link_names.index(link) - 1
+        T = np.eye(4)
+        if index < 0:  # the base link frame is the base frame
+            return T
+        state = pybullet.getLinkState(self._robot, index, computeForwardKinematics=True,
+                                      physicsClientId=self._client)
+        T[:3, :3] = np.asarray(pybullet.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        T[:3, 3] = state[4]
+        return T
+
+    def _draw(self, camera: CameraSpec, T_base_camera: np.ndarray, rgb: np.ndarray,
+              depth: np.ndarray, segmentation: np.ndarray | None) -> None:
+        view = view_matrix(T_base_camera)
+        projection = projection_matrix(camera)
+        _, _, color, zbuffer, seg = pybullet.getCameraImage(
+            camera.width, camera.height,
+            viewMatrix=view.T.ravel().tolist(), projectionMatrix=projection.T.ravel().tolist(),
+            renderer=pybullet.ER_TINY_RENDERER, flags=pybullet.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
+            shadow=0, lightDirection=(-T_base_camera[:3, 2]).tolist(), lightColor=(1, 1, 1),
+            lightAmbientCoeff=0.5, lightDiffuseCoeff=0.5, lightSpecularCoeff=0.05,
+            physicsClientId=self._client)
+        seg = np.asarray(seg).reshape(camera.height, camera.width)
+        robot = seg >= 0
+        rgb[:] = np.asarray(color, dtype=np.uint8).reshape(camera.height, camera.width, 4)[..., :3]
+        rgb[~robot] = 0
+        z = np.asarray(zbuffer, dtype=np.float32).reshape(camera.height, camera.width)
+        np.divide(NEAR * FAR, FAR - (FAR - NEAR) * z, out=depth)
+        depth[~robot] = 0
+        if segmentation is not None:
+            segmentation[:] = np.where(robot, seg >> 24, -1)
