@@ -19,4 +19,21 @@ collision:
   allowed_pairs: [[panda_leftfinger, panda_rightfinger]]
   table_height: 0.0
   table_ignore: [panda_link0]
-cameras: []
+# OpenCV camera axes (z forward, y down); poses in the base frame, or in the attach_to link
+cameras:
+  - name: left
+    fovy: 50
+    position: [0.5, 0.9, 0.55]
+    look_at: [0.45, 0.0, 0.2]
+  - name: right
+    fovy: 50
+    position: [0.5, -0.9, 0.55]
+    look_at: [0.45, 0.0, 0.2]
+  - name: wrist
+    attach_to: panda_hand
+    fovy: 75
+    # on the hand, 8 cm off its axis, looking at the grasp point between the fingers
+    pose: [[0.0, -0.7282, -0.685365, 0.08],
+           [1.0, 0.0, 0.0, 0.0],
+           [0.0, -0.685365, 0.7282, 0.02],
+           [0.0, 0.0, 0.0, 1.0]]

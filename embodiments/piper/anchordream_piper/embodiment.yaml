@@ -15,7 +15,21 @@ gripper:
     - {name: joint8, scale: -0.5}
 visual_links: [base_link, link1, link2, link3, link4, link5, link6, link7, link8]
 collision:
-  allowed_pairs: []
+  # the fingers touch when the gripper is closed
+  allowed_pairs: [[link7, link8]]
   table_height: 0.0
   table_ignore: [base_link]
-cameras: []
+# OpenCV camera axes (z forward, y down); poses in the base frame, or in the attach_to link
+cameras:
+  - name: front
+    fovy: 55
+    position: [0.85, 0.45, 0.55]
+    look_at: [0.25, 0.0, 0.15]
+  - name: wrist
+    attach_to: link6
+    fovy: 75
+    # 7 cm off the flange axis, looking at the TCP between the fingers
+    pose: [[0.0, -0.77193, 0.635707, -0.07],
+           [1.0, 0.0, 0.0, 0.0],
+           [0.0, 0.635707, 0.77193, 0.04],
+           [0.0, 0.0, 0.0, 1.0]]
