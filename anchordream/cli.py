@@ -97,6 +97,9 @@ def schema() -> None:
     print(json.dumps(manifest_schema(), indent=2))
 
 
+app.command(name="generate")(__import__("anchordream.commands.generate", fromlist=["generate"]).generate)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, turning user errors into one line and exit code 2."""
     try:
