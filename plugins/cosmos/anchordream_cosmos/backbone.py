@@ -1,0 +1,196 @@
+"""The ``cosmos`` backbone: long, multi-view episodes through the anchored Video2World model.
+
+The views are tiled into one frame, the episode is cut into windows of ``settings.window``
+frames (the render padded with its last frame), each window after the first continues from
+the last ``condition_frames`` frames already generated, the trajectory's in-window flag is
+recomputed per window, and the output is cut back to the render's frame count and untiled
+per camera. One seeded generator drives every window, so a seed gives one video.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import anchordream
+from anchordream.backbone import (Backbone, GeneratedVideo, GenerationSettings, WindowRecord, as_views,
+                                  in_window_flag, pad_frames, plan_windows, trajectory_features)
+from anchordream.errors import AnchorDreamError
+from anchordream.progress import progress_bar
+from anchordream.tiling import TileLayout, tile, untile
+from anchordream.trajectory import Trajectory
+
+from .loading import load_pipeline
+from .lora import base_fingerprint, load_adapter, merge_adapters
+from .params import CosmosParams
+from .text_cache import TextEmbeddingCache
+from .trajectory_embedder import fixed_length
+
+DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16, "float16": torch.float16}
+
+
+class CosmosBackbone(Backbone):
+    name = "cosmos"
+    Params = CosmosParams
+
+    def __init__(self, model: str | Path, lora: Sequence[str | Path] = (), lora_weights: Sequence[float] | None = None,
+                 merge_lora: bool = False, device: str = "auto", dtype: str = "auto", cpu_offload: bool = False,
+                 vae_tiling: bool = False, anchor_init: str = "copy", trajectory_length: int = 512,
+                 use_trajectory: bool = True, tile_mode: str = "auto", text_cache: str | Path | None = None,
+                 max_sequence_length: int = 512, embodiment=None):
+        self.device = torch.device("cuda" if device == "auto" and torch.cuda.is_available() else
+                                   "cpu" if device == "auto" else device)
+        if self.device.type == "cuda" and not torch.cuda.is_available():
+            raise AnchorDreamError(f"device {device!r} asked for but no GPU is visible; use device=cpu")
+        if dtype == "auto":
+            dtype = "bfloat16" if self.device.type == "cuda" else "float32"
+        if self.device.type == "cpu" and dtype != "float32":
+            raise AnchorDreamError(f"dtype {dtype} is for GPUs; on the CPU use float32")
+        if cpu_offload and self.device.type != "cuda":
+            raise AnchorDreamError("cpu_offload moves models to a GPU as they are used; it needs device cuda")
+        self.dtype = DTYPES[dtype]
+        self.pipe = load_pipeline(model, dtype=self.dtype, anchor_init=anchor_init,
+                                  trajectory_length=trajectory_length)
+        self.pipe.set_progress_bar_config(disable=True)
+        self.transformer = self.pipe.transformer
+        self.fingerprint = base_fingerprint(self.transformer)
+        self.adapters = self._load_adapters([Path(p) for p in lora], lora_weights)
+        if merge_lora and self.adapters:
+            merge_adapters(self.transformer)
+        if cpu_offload:
+            self.pipe.enable_model_cpu_offload(device=self.device)
+        else:
+            self.pipe.to(self.device)
+        if vae_tiling:
+            self.pipe.vae.enable_tiling()
+        self.use_trajectory = use_trajectory
+        self.tile_mode = tile_mode
+        self.max_sequence_length = max_sequence_length
+        self.embodiment = embodiment
+        self.text_cache = TextEmbeddingCache(text_cache, self._encoder_fingerprint()) if text_cache else None
+
+    # -- loading -----------------------------------------------------------------------
+    def _load_adapters(self, folders: list[Path], weights: Sequence[float] | None) -> list[str]:
+        if weights is not None and len(weights) != len(folders):
+            raise AnchorDreamError(f"{len(weights)} lora_weights for {len(folders)} adapters; give one each")
+        names = [f"adapter{i}" for i in range(len(folders))]
+        for i, (name, folder) in enumerate(zip(names, folders)):
+            load_adapter(self.transformer, folder, name=name, fingerprint=self.fingerprint, load_modules=i == 0)
+        if names:
+            self.transformer.set_adapters(names, list(weights) if weights is not None else None)
+        return names
+
+    def _encoder_fingerprint(self) -> str:
+        encoder = self.pipe.text_encoder
+        digest = hashlib.sha256(json.dumps(encoder.config.to_dict(), sort_keys=True, default=str).encode())
+        digest.update(encoder.get_input_embeddings().weight.detach().flatten()[:1 << 20].float().cpu().numpy().tobytes())
+        digest.update(str(len(self.pipe.tokenizer)).encode())
+        return digest.hexdigest()
+
+    # -- text --------------------------------------------------------------------------
+    def encode_text(self, prompt: str) -> torch.Tensor:
+        """(1, max_sequence_length, width) T5 embeddings, from the cache when present."""
+        if self.text_cache is not None:
+            cached = self.text_cache.get(prompt, self.max_sequence_length)
+            if cached is not None:
+                return cached.to(self.pipe._execution_device, self.transformer.dtype)
+        embeds = self.pipe._get_t5_prompt_embeds(prompt, max_sequence_length=self.max_sequence_length,
+                                                 device=self.pipe._execution_device)
+        if self.text_cache is not None:
+            self.text_cache.put(prompt, self.max_sequence_length, embeds)
+        return embeds.to(self.transformer.dtype)
+
+    # -- generation --------------------------------------------------------------------
+    def generate(self, render, prompt: str, trajectory: Trajectory | None = None,
+                 settings: GenerationSettings | None = None, *, context: np.ndarray | None = None,
+                 ) -> GeneratedVideo:
+        from diffusers.pipelines.cosmos.pipeline_cosmos2_video2world import DEFAULT_NEGATIVE_PROMPT
+
+        settings = settings or GenerationSettings()
+        views = as_views(render)
+        total, height, width = views[0].shape[:3]
+        layout = TileLayout.for_views(len(views), height, width, self.tile_mode)
+        tiled = tile(views, layout) if len(views) > 1 else views[0]
+        self._check_size(tiled.shape[1:3], settings.window)
+        if not prompt or not prompt.strip():
+            raise AnchorDreamError("the prompt is empty; describe the task (e.g. 'pick up the red cube')")
+        if trajectory is not None and len(trajectory) != total:
+            raise AnchorDreamError(
+                f"render has {total} frames but trajectory {trajectory.id!r} has {len(trajectory)} steps; "
+                "render the same trajectory you pass")
+        if context is not None:
+            context = self._check_context(context, tiled.shape[1:3])
+        features = self._features(trajectory)
+        fps = settings.fps or (trajectory.fps if trajectory is not None else 16)
+
+        prompt_embeds = self.encode_text(prompt)
+        negative = (self.encode_text(settings.negative_prompt or DEFAULT_NEGATIVE_PROMPT)
+                    if settings.guidance > 1 else None)
+        generator = torch.Generator("cpu").manual_seed(settings.seed)
+        windows = plan_windows(total, settings.window, settings.condition_frames)
+        out = np.zeros_like(tiled)
+        records = []
+        for w in windows:
+            condition = context if w.index == 0 else out[w.start:w.start + w.condition]
+            traj = mask = None
+            if features is not None:
+                flagged = np.concatenate([features, in_window_flag(total, w)[:, None]], axis=1)
+                traj, mask = fixed_length(flagged, self.transformer.config.trajectory_length)
+                traj, mask = torch.from_numpy(traj)[None], torch.from_numpy(mask)[None]
+            with progress_bar(f"window {w.index + 1}/{len(windows)}: denoising", settings.steps) as advance:
+                _, frames = self.pipe.denoise_window(
+                    self._to_video(pad_frames(tiled[w.start:], settings.window)), prompt_embeds, negative,
+                    condition=None if condition is None else self._to_video(condition),
+                    trajectory=traj, trajectory_mask=mask, num_inference_steps=settings.steps,
+                    guidance_scale=settings.guidance, fps=int(round(fps)), generator=generator,
+                    on_step=advance)
+            keep = frames[w.condition:min(w.stop, total) - w.start]
+            out[w.start + w.condition:w.start + w.condition + len(keep)] = keep
+            records.append(WindowRecord(w, None if condition is None else condition.copy(), frames))
+        return GeneratedVideo(views=untile(out, layout) if len(views) > 1 else [out], fps=fps,
+                              tiled=out, windows=records)
+
+    def _features(self, trajectory: Trajectory | None) -> np.ndarray | None:
+        if trajectory is None or not self.use_trajectory or self.transformer.trajectory_embedder is None:
+            return None
+        embodiment = self.embodiment or anchordream.embodiment(trajectory.embodiment)
+        return trajectory_features(trajectory, embodiment)
+
+    def _check_size(self, frame_shape: tuple[int, int], window: int) -> None:
+        spatial = self.pipe.vae_scale_factor_spatial * self.transformer.config.patch_size[1]
+        temporal = self.pipe.vae_scale_factor_temporal
+        height, width = frame_shape
+        if height % spatial or width % spatial:
+            raise AnchorDreamError(
+                f"the (tiled) render is {height}x{width}; this model needs both sides divisible by {spatial}: "
+                "render the cameras at such a size")
+        max_t, max_h, max_w = self.transformer.config.max_size
+        scale = self.pipe.vae_scale_factor_spatial
+        if height // scale > max_h or width // scale > max_w:
+            raise AnchorDreamError(f"the (tiled) render is {height}x{width}; this model takes at most "
+                                   f"{max_h * scale}x{max_w * scale}")
+        if (window - 1) % temporal:
+            raise AnchorDreamError(f"window {window} does not fit the VAE: use {temporal}k+1 frames (e.g. 189)")
+        if (window - 1) // temporal + 1 > max_t:
+            raise AnchorDreamError(f"window {window} is longer than this model's {(max_t - 1) * temporal + 1} frames")
+
+    @staticmethod
+    def _check_context(context: np.ndarray, frame_shape: tuple[int, int]) -> np.ndarray:
+        context = np.asarray(context)
+        if context.ndim == 3:
+            context = context[None]
+        if context.ndim != 4 or context.shape[1:] != (*frame_shape, 3) or context.dtype != np.uint8:
+            raise AnchorDreamError(
+                f"context frames must be (c, {frame_shape[0]}, {frame_shape[1]}, 3) uint8 like the (tiled) "
+                f"render, got {context.shape} {context.dtype}")
+        return context
+
+    def _to_video(self, frames: np.ndarray) -> torch.Tensor:
+        """uint8 (F, H, W, 3) -> (1, 3, F, H, W) in [-1, 1], by the stock video processor."""
+        video = torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2)[None].float() / 255
+        return self.pipe.video_processor.preprocess_video(video, *frames.shape[1:3])

@@ -1,0 +1,40 @@
+"""T5 prompt embeddings cached on disk as safetensors, one file per prompt.
+
+Encoding a prompt with the 11B-parameter T5 costs far more than looking it up, and a
+synthesis run uses a handful of task prompts for hundreds of episodes. The key covers the
+prompt, the token count and the text encoder's fingerprint, so a different encoder never
+reads another's embeddings.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file, save_file
+
+
+class TextEmbeddingCache:
+    def __init__(self, folder: str | Path, encoder_fingerprint: str):
+        self.folder = Path(folder)
+        self.fingerprint = encoder_fingerprint
+
+    def path(self, prompt: str, max_sequence_length: int) -> Path:
+        key = hashlib.sha256(f"{self.fingerprint}\0{max_sequence_length}\0{prompt}".encode()).hexdigest()
+        return self.folder / f"t5-{key[:32]}.safetensors"
+
+    def get(self, prompt: str, max_sequence_length: int) -> torch.Tensor | None:
+        path = self.path(prompt, max_sequence_length)
+        return load_file(str(path))["prompt_embeds"] if path.is_file() else None
+
+    def put(self, prompt: str, max_sequence_length: int, embeds: torch.Tensor) -> Path:
+        path = self.path(prompt, max_sequence_length)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        save_file({"prompt_embeds": embeds.detach().cpu().contiguous()}, str(tmp),
+                  metadata={"prompt": prompt, "max_sequence_length": str(max_sequence_length),
+                            "encoder": self.fingerprint})
+        tmp.replace(path)
+        return path
