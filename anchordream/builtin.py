@@ -8,3 +8,20 @@ from .hookspecs import hookimpl
 def anchordream_register_executors(register):
     register("serial", SerialExecutor, description="one job after the other, in this process")
     register("process", ProcessExecutor, description="a pool of worker processes")
+
+
+@hookimpl
+def anchordream_register_operators(register):
+    from .expand import feasibility, ik, perturb_keystates, recombine, segment, stitch
+
+    register("segment", segment.SegmentOperator,
+             description="subtasks from gripper events or given key states; free vs object-centric")
+    register("perturb_keystates", perturb_keystates.PerturbKeystates,
+             description="move each subtask's object on the table; its segments follow rigidly")
+    register("recombine", recombine.Recombine,
+             description="object segments from different seed demos, random or nearest object pose")
+    register("stitch", stitch.Stitch,
+             description="min-jerk / slerp free-space transitions within speed limits")
+    register("ik", ik.IK, description="joint trajectory for the planned TCP path, warm-started")
+    register("feasibility", feasibility.Feasibility,
+             description="reject on limits, collisions, IK error, discontinuity, with the reason")

@@ -4,6 +4,15 @@ A :class:`Trajectory` holds joint positions and the gripper opening sampled at `
 segments (free-space or object-centric), key states and provenance. End-effector poses are
 derived through the embodiment's FK, never stored twice.
 
+During expansion a trajectory may carry ``ee_path``: the (T, 4, 4) TCP poses that the
+operators have planned but IK has not realised yet; its ``joints`` are then only the IK warm
+start. The ``ik`` operator turns the path into joints and clears it, so a saved trajectory
+never has one.
+
+Provenance (a JSON dict) holds ``seed_id`` (the seed demo it came from), ``operators`` (the
+chain, each ``{"name", "params"}`` in the order applied) and ``random_seed`` (the entropy of
+the generator it was drawn with), plus what the reader recorded (dataset, episode).
+
 On disk one trajectory is one safetensors file: the arrays ``joints`` (T, n) float64 and
 ``gripper`` (T,) float64 (opening in metres), and the rest as JSON in the file's metadata
 under the key ``anchordream.trajectory``. :func:`load_trajectories` reads a folder of them.
@@ -26,21 +35,35 @@ FORMAT_VERSION = 1
 
 @dataclass(frozen=True)
 class Segment:
-    """Frames ``[start, end)`` of one subtask phase."""
+    """Frames ``[start, end)`` of one subtask phase.
+
+    An ``"object"`` segment moves relative to ``object`` (its frame is the ``object_pose``
+    of the key state naming the same object). ``source`` and ``source_start`` say which seed
+    demo, and which frame of it, an object segment was copied from, frame for frame.
+    """
 
     start: int
     end: int
     kind: Literal["free", "object"] = "free"
     object: str | None = None
+    source: str | None = None
+    source_start: int | None = None
+
+    def __len__(self) -> int:
+        return self.end - self.start
 
 
 @dataclass(frozen=True)
 class KeyState:
-    """A named frame, with the pose (4x4, base frame) of the object it refers to if known."""
+    """A named frame (a grasp, a release), with the pose (4x4, base frame) of its object."""
 
     frame: int
     name: str
     object_pose: tuple[tuple[float, ...], ...] | None = None
+    object: str | None = None
+
+    def pose(self) -> np.ndarray | None:
+        return None if self.object_pose is None else np.array(self.object_pose, dtype=np.float64)
 
 
 @dataclass
@@ -54,6 +77,7 @@ class Trajectory:
     segments: list[Segment] = field(default_factory=list)
     key_states: list[KeyState] = field(default_factory=list)
     provenance: dict[str, Any] = field(default_factory=dict)
+    ee_path: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.joints = np.asarray(self.joints, dtype=np.float64)
@@ -69,6 +93,17 @@ class Trajectory:
             raise AnchorDreamError(f"trajectory {self.id!r}: joints or gripper contain NaN/inf")
         if self.fps <= 0:
             raise AnchorDreamError(f"trajectory {self.id!r}: fps must be positive, got {self.fps}")
+        if self.ee_path is not None:
+            self.ee_path = np.asarray(self.ee_path, dtype=np.float64)
+            if self.ee_path.shape != (len(self.joints), 4, 4):
+                raise AnchorDreamError(
+                    f"trajectory {self.id!r}: planned TCP path has shape {self.ee_path.shape} for "
+                    f"{len(self.joints)} frames; operators that resample time (time_rescale) go "
+                    "after the ik operator")
+
+    def key_state(self, obj: str) -> KeyState | None:
+        """The key state of object ``obj`` (its subtask's object frame), if any."""
+        return next((k for k in self.key_states if k.object == obj), None)
 
     def __len__(self) -> int:
         return len(self.joints)
@@ -102,6 +137,10 @@ class Trajectory:
         from safetensors.numpy import save_file
 
         path = Path(path)
+        if self.ee_path is not None:
+            raise AnchorDreamError(
+                f"trajectory {self.id!r} still has a planned TCP path without joints; "
+                "add the ik operator to expand.operators before saving")
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp")
         save_file({"joints": np.ascontiguousarray(self.joints), "gripper": np.ascontiguousarray(self.gripper)},
@@ -130,7 +169,7 @@ class Trajectory:
             embodiment=meta["embodiment"], task=meta.get("task", ""), id=meta.get("id", path.stem),
             segments=[Segment(**s) for s in meta.get("segments", [])],
             key_states=[KeyState(frame=k["frame"], name=k["name"],
-                                 object_pose=_tuple2(k.get("object_pose")))
+                                 object_pose=_tuple2(k.get("object_pose")), object=k.get("object"))
                         for k in meta.get("key_states", [])],
             provenance=meta.get("provenance", {}),
         )
