@@ -166,6 +166,15 @@ def read_urdf_joints(urdf: Path) -> dict[str, UrdfJoint]:
     return joints
 
 
+def _descendants(joints: dict[str, UrdfJoint], links: list[str]) -> list[str]:
+    out, todo = [], list(links)
+    while todo:
+        link = todo.pop(0)
+        out.append(link)
+        todo += [j.child for j in joints.values() if j.parent == link]
+    return out
+
+
 def read_urdf_links(urdf: Path) -> list[str]:
     return [link.get("name") for link in ET.parse(urdf).getroot().iter("link")]
 
@@ -393,6 +402,8 @@ class Embodiment:
         self.gripper_joint_names = [g.name for g in d.gripper.joints] if d.gripper else []
         self.max_opening = d.gripper.max_opening if d.gripper else 0.0
         self._gripper_limits = [(urdf_joints[g].lower, urdf_joints[g].upper) for g in self.gripper_joint_names]
+        #: links carried by the finger joints: their pose depends on the gripper opening
+        self.gripper_links = _descendants(urdf_joints, [urdf_joints[g].child for g in self.gripper_joint_names])
         if len(d.home) != n:
             raise EmbodimentError(f"{self.source}: home needs {n} values, one per joint")
         self.home = self.check_configuration(np.array(d.home, dtype=float))
@@ -469,10 +480,18 @@ class Embodiment:
             gripper_joints=self.gripper_joint_names,
             allowed_pairs=[tuple(p) for p in c.allowed_pairs], table_ignore=c.table_ignore)
 
-    def fk(self, q: Any, frame: str = "flange") -> np.ndarray:
-        """The (4, 4) pose of ``frame`` in the base frame, metres; (T, 4, 4) for (T, n) input."""
+    def fk(self, q: Any, frame: str = "flange", gripper_width: float = 0.0) -> np.ndarray:
+        """The (4, 4) pose of ``frame`` in the base frame, metres; (T, 4, 4) for (T, n) input.
+
+        ``gripper_width`` matters only for the finger links (:attr:`gripper_links`).
+        """
         q = self.check_configuration(q)
         self.check_frame(frame)
+        if frame in self.gripper_links:
+            fingers = self.finger_positions(gripper_width)
+            if q.ndim == 2:
+                return np.stack([self.kinematics.fk_with_fingers(qi, fingers, frame) for qi in q])
+            return self.kinematics.fk_with_fingers(q, fingers, frame)
         return self.kinematics.fk(q, frame)
 
     def jacobian(self, q: Any, frame: str = "tcp") -> np.ndarray:

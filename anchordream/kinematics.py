@@ -123,7 +123,14 @@ class Kinematics:
         if q.ndim == 2:
             return np.stack([self.fk(qi, frame) for qi in q])
         pin.forwardKinematics(self.model, self.data, q)
-        return pin.updateFramePlacement(self.model, self.data, fid).homogeneous
+        return pin.updateFramePlacement(self.model, self.data, fid).homogeneous.copy()
+
+    def fk_with_fingers(self, q: np.ndarray, fingers: np.ndarray, frame: str) -> np.ndarray:
+        """FK on the full model, for links that move with the fingers."""
+        self._collision_model()
+        fdata = self._collision[2]
+        pin.forwardKinematics(self.full, fdata, self._full_q(q, fingers))
+        return pin.updateFramePlacement(self.full, fdata, self.full.getFrameId(frame)).homogeneous.copy()
 
     def jacobian(self, q: np.ndarray, frame: str) -> np.ndarray:
         return pin.computeFrameJacobian(self.model, self.data, q, self.frame_id(frame),
