@@ -91,3 +91,24 @@ def _json(path: Path) -> dict:
         return json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise AnchorDreamError(f"{path}: unreadable config ({exc}); the model folder is damaged") from None
+
+
+def save_model(pipe: AnchoredVideo2WorldPipeline, folder: str | Path) -> Path:
+    """Write the pipeline's five components (the anchored transformer included) as a model
+    folder that :func:`load_pipeline` reads back; atomic (built beside, then renamed)."""
+    import diffusers
+
+    folder = Path(folder)
+    if folder.exists():
+        raise AnchorDreamError(f"{folder} exists; save the model to a new folder")
+    tmp = folder.with_name(folder.name + ".tmp")
+    if tmp.exists():
+        raise AnchorDreamError(f"{tmp} is left from an interrupted save; remove it and retry")
+    for name in COMPONENTS:
+        getattr(pipe, name).save_pretrained(tmp / name)
+    index = {"_class_name": "Cosmos2VideoToWorldPipeline", "_diffusers_version": diffusers.__version__,
+             **{name: [type(getattr(pipe, name)).__module__.split(".")[0], type(getattr(pipe, name)).__name__]
+                for name in COMPONENTS}}
+    (tmp / "model_index.json").write_text(json.dumps(index, indent=2))
+    tmp.rename(folder)
+    return folder
