@@ -99,6 +99,7 @@ def schema() -> None:
 
 app.command(name="generate")(__import__("anchordream.commands.generate", fromlist=["generate"]).generate)
 app.command(name="render")(__import__("anchordream.commands.render", fromlist=["render_command"]).render_command)
+app.command(name="expand")(__import__("anchordream.commands.expand", fromlist=["expand_command"]).expand_command)
 
 
 def main(argv: list[str] | None = None) -> int:

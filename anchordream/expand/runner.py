@@ -1,0 +1,237 @@
+"""The expansion stage: K new trajectories per seed demo, in parallel, with a report.
+
+Seeds are read by the manifest's dataset_reader and prepared once in this process by the
+operators up to the last ``segment`` (segmenting needs no randomness); the rest of the chain
+runs K times per seed, in worker processes through the manifest's executor, trajectory k of
+seed i drawing from ``numpy.random.default_rng([expand.seed, i, k])`` so the result does not
+depend on the number of workers or their order.
+
+Outputs, each written to a temporary name and renamed into place once complete:
+
+- ``<output>/trajectories/<seed id>-x<k>.safetensors``: the accepted trajectories (what
+  ``anchordream render`` reads);
+- ``<output>/expand/seeds/``: the segmented seed demos (with their key states);
+- ``<output>/expand/report.json``: generated, accepted and rejected per reason, in total and
+  per seed, notes (segmentation fallbacks), seconds per operator;
+- ``<output>/expand/paths.png``: seed and expanded TCP paths from above with their key states.
+
+When no trajectory survives, the report is still written and :class:`NothingAccepted`
+(exit code 3) says which reasons rejected them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import AnchorDreamError
+from ..trajectory import Trajectory, save_trajectories
+from .base import ExpandContext
+
+TRAJECTORIES = "trajectories"
+STAGE = "expand"
+REPORT = "report.json"
+PLOT = "paths.png"
+
+#: what to change when a reason rejects everything
+ADVICE = {
+    "ik_error": "reduce perturb_keystates.range (objects moved out of reach) or raise ik.max_joint_step",
+    "joint_limits": "reduce perturb_keystates.range or .yaw",
+    "velocity_limits": "lower stitch.max_speed / max_turn_rate, or time_rescale to a speed below 1",
+    "acceleration_limits": "lower stitch.max_speed or raise feasibility.max_acceleration",
+    "discontinuity": "add stitch after perturb_keystates / recombine",
+    "self_collision": "reduce perturb_keystates.range or .yaw",
+    "table_collision": "check the seed's grasp height and feasibility.table_height",
+}
+
+
+class NothingAccepted(AnchorDreamError):
+    """Every expanded trajectory was rejected; the report says why."""
+
+    exit_code = 3
+
+
+@dataclass
+class ExpandJob:
+    """Everything a worker needs to expand one seed (picklable)."""
+
+    seed_index: int
+    seeds: list[Trajectory]
+    per_seed: int
+    random_seed: int
+    embodiment: str
+    embodiment_params: dict
+    operators: list[tuple[str, dict]]
+
+
+_cache: dict[str, Any] = {}
+
+
+def _built(key: str, build):
+    # a worker expands many seeds: build the embodiment (pinocchio model) and operators once
+    if key not in _cache:
+        _cache[key] = build()
+    return _cache[key]
+
+
+def build_operators(specs: list[tuple[str, dict]]) -> list:
+    import anchordream
+
+    return [anchordream.operator(name, **params) for name, params in specs]
+
+
+def run_job(job: ExpandJob) -> dict[str, Any]:
+    """Expand one seed ``per_seed`` times; returns its accepted trajectories and counts."""
+    import anchordream
+
+    emb = _built(json.dumps([job.embodiment, job.embodiment_params], sort_keys=True, default=str),
+                 lambda: anchordream.embodiment(job.embodiment, **job.embodiment_params))
+    ops = _built(json.dumps(job.operators, sort_keys=True, default=str),
+                 lambda: build_operators(job.operators))
+    seed = job.seeds[job.seed_index]
+    context = ExpandContext(rng=np.random.default_rng(), embodiment=emb, seeds=job.seeds)
+    accepted: list[Trajectory] = []
+    for k in range(job.per_seed):
+        entropy = [job.random_seed, job.seed_index, k]
+        context.rng = np.random.default_rng(entropy)
+        out = [seed]
+        for op, (name, _) in zip(ops, job.operators):
+            started = time.perf_counter()
+            out = op(out, context)
+            if name != "ik":  # ik times itself
+                context.timings[name] += time.perf_counter() - started
+            if not out:
+                break
+        for j, traj in enumerate(out):
+            prov = json.loads(json.dumps(traj.provenance))
+            prov.update(seed_id=seed.id, random_seed=entropy)
+            suffix = f"-{j}" if len(out) > 1 else ""
+            accepted.append(traj.replace(id=f"{seed.id}-x{k:03d}{suffix}", provenance=prov))
+    return {"seed": seed.id, "generated": job.per_seed, "accepted": accepted,
+            "rejected": dict(context.rejections), "notes": context.notes,
+            "timings": dict(context.timings)}
+
+
+def read_seeds(manifest, emb) -> list[Trajectory]:
+    import anchordream
+
+    reader = anchordream.dataset_reader(manifest.seed.reader, **manifest.seed.params)
+    seeds = list(reader.read(manifest.seed.path))
+    if manifest.seed.episodes is not None:
+        bad = [i for i in manifest.seed.episodes if not 0 <= i < len(seeds)]
+        if bad:
+            raise AnchorDreamError(f"seed.episodes {bad} not in {manifest.seed.path} "
+                                   f"({len(seeds)} episodes)")
+        seeds = [seeds[i] for i in manifest.seed.episodes]
+    if not seeds:
+        raise AnchorDreamError(f"the seed dataset {manifest.seed.path} has no episodes")
+    short = [t.id for t in seeds if len(t) < 2]
+    if short:
+        raise AnchorDreamError(f"seed demo(s) {', '.join(short)} have fewer than 2 frames; leave them "
+                               "out with seed.episodes")
+    wrong = [t.id for t in seeds if t.joints.shape[1] != emb.dof]
+    if wrong:
+        raise AnchorDreamError(
+            f"seed demo {wrong[0]} has {seeds[0].joints.shape[1]} joint values per frame but "
+            f"{emb.name} has {emb.dof} ({', '.join(emb.joint_names)}); map the arm joints in "
+            "seed.params.joints")
+    task = manifest.seed.task or manifest.task
+    return [t.replace(embodiment=emb.name, task=t.task or task or "") for t in seeds]
+
+
+def _replace_dir(tmp: Path, final: Path) -> None:
+    old = final.with_name(f".{final.name}.old")
+    shutil.rmtree(old, ignore_errors=True)
+    if final.exists():
+        final.replace(old)
+    tmp.replace(final)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def expand_manifest(manifest) -> dict[str, Any]:
+    """Run the expansion stage of ``manifest``; writes the outputs and returns the report."""
+    import anchordream
+
+    started = time.perf_counter()
+    specs = [(op.name, dict(op.params)) for op in manifest.expand.operators]
+    if not specs:
+        raise AnchorDreamError("expand.operators is empty; list e.g. segment, perturb_keystates, "
+                               "stitch, ik, feasibility")
+    names = [n for n, _ in specs]
+    emb_params = dict(manifest.embodiment.params)
+    emb = anchordream.embodiment(manifest.embodiment.name, **emb_params)
+    ops = build_operators(specs)  # validates every operator's parameters before any work
+    seeds = read_seeds(manifest, emb)
+
+    # operators up to the last `segment` prepare each seed once, here
+    split = len(names) - names[::-1].index("segment") if "segment" in names else 0
+    prep = ExpandContext(rng=np.random.default_rng([manifest.expand.seed]), embodiment=emb)
+    for op in ops[:split]:
+        seeds = op(seeds, prep)
+
+    jobs = [ExpandJob(i, seeds, manifest.expand.per_seed, manifest.expand.seed, manifest.embodiment.name,
+                      emb_params, specs[split:]) for i in range(len(seeds))]
+    params = dict(manifest.execution.params)
+    if manifest.execution.workers is not None:
+        params.setdefault("workers", manifest.execution.workers)
+    executor = anchordream.executor(manifest.execution.executor, **params)
+    results = executor.map(run_job, jobs, description="expanding")
+
+    accepted = [t for r in results for t in r["accepted"]]
+    rejected: Counter = Counter()
+    timings: Counter = Counter()
+    for r in results:
+        rejected.update(r["rejected"])
+        timings.update(r["timings"])
+    notes = list(dict.fromkeys([*prep.notes, *(n for r in results for n in r["notes"])]))
+    generated = sum(r["generated"] for r in results)
+    report = {
+        "task": manifest.name, "embodiment": emb.name, "seed_source": str(manifest.seed.path),
+        "per_seed": manifest.expand.per_seed, "random_seed": manifest.expand.seed,
+        "operators": [{"name": n, "params": p} for n, p in specs],
+        "generated": generated, "accepted": len(accepted),
+        "rejected": dict(sorted(rejected.items())),
+        "seeds": [{"id": r["seed"], "generated": r["generated"], "accepted": len(r["accepted"]),
+                   "rejected": dict(sorted(r["rejected"].items()))} for r in results],
+        "notes": notes,
+        "seconds": {"total": round(time.perf_counter() - started, 3),
+                    "operators (summed over workers)": {k: round(v, 3) for k, v in sorted(timings.items())},
+                    "workers": getattr(executor, "workers", 1)},
+    }
+
+    out = manifest.output.path
+    out.mkdir(parents=True, exist_ok=True)
+    tmp_traj = out / f".{TRAJECTORIES}.{os.getpid()}.tmp"
+    tmp_stage = out / f".{STAGE}.{os.getpid()}.tmp"
+    for tmp in (tmp_traj, tmp_stage):
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+    try:
+        save_trajectories(accepted, tmp_traj)
+        save_trajectories(seeds, tmp_stage / "seeds")
+        from .plot import plot_paths
+
+        plot_paths(seeds, accepted, emb, tmp_stage / PLOT, title=f"{manifest.name}: {len(accepted)} "
+                   f"of {generated} accepted")
+        (tmp_stage / REPORT).write_text(json.dumps(report, indent=2))
+        _replace_dir(tmp_traj, out / TRAJECTORIES)
+        _replace_dir(tmp_stage, out / STAGE)
+    finally:
+        for tmp in (tmp_traj, tmp_stage):
+            shutil.rmtree(tmp, ignore_errors=True)
+    report["outputs"] = {"trajectories": str(out / TRAJECTORIES), "report": str(out / STAGE / REPORT),
+                         "plot": str(out / STAGE / PLOT)}
+    if not accepted:
+        reasons = ", ".join(f"{k} ({v})" for k, v in rejected.most_common()) or "no output"
+        advice = ADVICE.get(rejected.most_common(1)[0][0], "") if rejected else ""
+        raise NothingAccepted(f"all {generated} expanded trajectories were rejected: {reasons}"
+                              + (f"; {advice}" if advice else "") + f" (report: {out / STAGE / REPORT})")
+    return report
