@@ -6,7 +6,8 @@ fingers) locked, so ``q`` is exactly the arm joints, in the order given. Named f
 
 IK is Levenberg-Marquardt damped least squares on the frame error expressed in the frame
 itself (position error ``R^T (p* - p)``, rotation error ``log3(R^T R*)``), with weights on
-position and orientation, projected onto the joint limits after every step. A warm start
+position and orientation, projected onto the joint limits after every step; a joint held
+at a limit that the step pushes further is left out of that step. A warm start
 (the previous waypoint) makes it converge in one or two steps along a trajectory; from a
 far seed it may need random restarts (``restarts``), drawn from a generator seeded by the
 caller so results repeat. It never returns a wrong ``q``: on failure ``q`` is ``None`` and
@@ -163,6 +164,14 @@ class Kinematics:
             # short far from the target and Gauss-Newton fast close to it
             lam = 0.5 * float(err @ we) + 1e-6
             dq = np.linalg.solve(JtW @ J + lam * eye, JtW @ err)
+            # a joint held at its limit and pushed further would only be clipped back: solve
+            # again without it so the other joints take over its share of the motion
+            blocked = ((q <= lower) & (dq < 0)) | ((q >= upper) & (dq > 0))
+            if blocked.any():
+                J = J.copy()
+                J[:, blocked] = 0.0
+                JtW = J.T * w
+                dq = np.linalg.solve(JtW @ J + lam * eye, JtW @ err)
             q = np.minimum(np.maximum(q + dq, lower), upper)
         return q, pe, re, max_iters, False
 
