@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from . import embodiment as _embodiment_module  # noqa: F401  (first, so the function below wins the name)
+from . import renderer as _renderer_module  # noqa: F401  (likewise for anchordream.renderer)
 from .errors import AnchorDreamError, ManifestError, PluginError
 from .hookspecs import hookimpl
 from .manifest import Manifest, load_manifest

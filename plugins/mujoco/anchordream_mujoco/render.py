@@ -99,6 +99,9 @@ class MujocoRenderer(Renderer):
         m.geom_group[hidden] = HIDDEN_GROUP
         # geom id -> link index (segmentation); geoms on the world body belong to the base
         self._geom_link = np.maximum(m.geom_bodyid - 1, 0).astype(np.int16)
+        # no multisampling: edge pixels are either robot or background, exactly as the
+        # segmentation pass says (and llvmpipe renders faster)
+        m.vis.quality.offsamples = 0
         m.light_active[:] = 0
         m.vis.headlight.active = 1
         m.vis.headlight.ambient[:] = 0.4

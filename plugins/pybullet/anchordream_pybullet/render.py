@@ -4,7 +4,7 @@ The embodiment's URDF is loaded in a private DIRECT client with a fixed base at 
 (the robot base frame). Cameras become PyBullet's OpenGL-style matrices here: the view
 matrix is the inverse of the camera pose with y and z flipped (OpenGL looks down -z with
 y up), and the projection matrix is built from K directly, principal point included, with
-OpenCV's pixel-centre convention. Depth comes back from the depth buffer, linearised to
+OpenCV's pixel-centre convention (see :func:`projection_matrix`). Depth comes back from the depth buffer, linearised to
 metres along the optical axis; the object-and-link segmentation gives the robot mask and
 per-link labels, and the background is painted black from it.
 """
@@ -25,13 +25,19 @@ NEAR, FAR = 0.01, 20.0
 
 
 def projection_matrix(camera: CameraSpec, near: float = NEAR, far: float = FAR) -> np.ndarray:
-    """OpenGL projection (row-major 4x4) of a pinhole K, pixel centres at integers."""
+    """OpenGL projection (row-major 4x4) of a pinhole K for TinyRenderer.
+
+    TinyRenderer samples pixel (i, j) at integer window coordinates, not at pixel centres
+    like OpenGL, so for its pixel centres to land on OpenCV's integer coordinates the
+    window spans u in [0, W] (left to right) and v in [-1, H - 1] (top to bottom).
+    """
     W, H = camera.width, camera.height
+    u_left, v_top = 0.0, -1.0
     P = np.zeros((4, 4))
     P[0, 0] = 2 * camera.fx / W
-    P[0, 2] = 1 - (2 * camera.cx + 1) / W
+    P[0, 2] = 1 - 2 * (camera.cx - u_left) / W
     P[1, 1] = 2 * camera.fy / H
-    P[1, 2] = (2 * camera.cy + 1) / H - 1
+    P[1, 2] = 2 * (camera.cy - v_top) / H - 1
     P[2, 2] = -(far + near) / (far - near)
     P[2, 3] = -2 * far * near / (far - near)
     P[3, 2] = -1
