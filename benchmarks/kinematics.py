@@ -2,9 +2,11 @@
 
 Prints, per robot: pinocchio's raw FK + frame Jacobian (one C++ call pair, the floor any
 Python IK step pays), our ``fk`` (with its input checks), and trajectory IK per waypoint
-(``ik_trajectory``, warm-started from the previous waypoints) with its mean iterations.
+(``ik_trajectory``, warm-started from the previous waypoints) with its mean iterations;
+then IK success rates on random reachable targets (FK of random in-limit configurations):
+from a seed within 0.3 rad, from home alone, and from home with 8 random restarts.
 
-    python benchmarks/kinematics.py [--repeat 20]
+    python benchmarks/kinematics.py [--repeat 20] [--targets 500]
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ def trajectory(robot) -> np.ndarray:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=20)
+    parser.add_argument("--targets", type=int, default=500)
     args = parser.parse_args()
     print(f"{'robot':<7}{'raw FK+J':>11}{'fk()':>9}{'traj IK':>10}{'iters/wp':>10}{'max err':>16}  (us per waypoint)")
     for name in ("piper", "panda"):
@@ -70,6 +73,21 @@ def main() -> None:
         ik_us = per_call_us(lambda: robot.ik_trajectory(poses, q_path[0]), STEPS, args.repeat)
         err = f"{result.pos_err.max() * 1e3:.3f}mm/{math.degrees(result.rot_err.max()):.3f}d"
         print(f"{name:<7}{raw_us:>11.1f}{fk_us:>9.1f}{ik_us:>10.1f}{result.iterations / STEPS:>10.2f}{err:>16}")
+    print(f"\nIK success on {args.targets} random reachable targets (tcp, 0.1 mm / 0.057 deg tolerance)")
+    print(f"{'robot':<7}{'near seed':>11}{'home':>8}{'home+8':>9}{'us/solve near':>15}")
+    for name in ("piper", "panda"):
+        robot = anchordream.embodiment(name)
+        rng = np.random.default_rng(0)
+        qs = rng.uniform(robot.lower, robot.upper, size=(args.targets, robot.dof))
+        targets = robot.fk(qs, "tcp")
+        seeds = np.clip(qs + rng.uniform(-0.3, 0.3, qs.shape), robot.lower, robot.upper)
+        start = time.perf_counter()
+        near = sum(robot.ik(T, s).success for T, s in zip(targets, seeds))
+        near_us = (time.perf_counter() - start) / args.targets * 1e6
+        home = sum(robot.ik(T, robot.home).success for T in targets)
+        restarts = sum(robot.ik(T, robot.home, restarts=8).success for T in targets)
+        n = args.targets
+        print(f"{name:<7}{near / n:>11.1%}{home / n:>8.1%}{restarts / n:>9.1%}{near_us:>15.0f}")
 
 
 if __name__ == "__main__":
