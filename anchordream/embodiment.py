@@ -415,6 +415,12 @@ class Embodiment:
     def __repr__(self) -> str:
         return f"Embodiment({self.name!r}, {len(self.joint_names)} joints, urdf={self.urdf_path})"
 
+    def __getstate__(self) -> dict:
+        # pinocchio and coal objects stay behind: a worker process rebuilds them on first use
+        state = self.__dict__.copy()
+        state.pop("kinematics", None)
+        return state
+
     @property
     def dof(self) -> int:
         return len(self.joint_names)

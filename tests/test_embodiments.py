@@ -185,3 +185,13 @@ def test_user_urdf_replaces_the_bundled_one(tmp_path):
     # our bundled MJCF is not paired with someone else's URDF: one is generated from it
     assert mine.mjcf_path != piper.mjcf_path and mine.mjcf_path.exists()
     assert np.allclose(mine.fk(piper.home), piper.fk(piper.home))
+
+
+def test_pickles_for_worker_processes(robot):
+    import pickle
+
+    robot.fk(robot.home)  # builds the pinocchio model, which must not travel
+    copy = pickle.loads(pickle.dumps(robot))
+    assert "kinematics" not in copy.__dict__
+    assert np.allclose(copy.fk(copy.home, "tcp"), robot.fk(robot.home, "tcp"))
+    assert copy.collisions(copy.home) == []
