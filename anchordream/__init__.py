@@ -10,6 +10,7 @@ from typing import Any
 
 from . import embodiment as _embodiment_module  # noqa: F401  (first, so the function below wins the name)
 from . import renderer as _renderer_module  # noqa: F401  (likewise for anchordream.renderer)
+from . import backbone as _backbone_module  # noqa: F401  (likewise for anchordream.backbone)
 from .errors import AnchorDreamError, ManifestError, PluginError
 from .hookspecs import hookimpl
 from .manifest import Manifest, load_manifest
