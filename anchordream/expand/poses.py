@@ -14,9 +14,11 @@ def rot_z(theta: float) -> np.ndarray:
 
 
 def heading(rotation: np.ndarray) -> float:
-    """Yaw of a frame about the vertical: the direction of its most horizontal x/y axis."""
-    axis = rotation[:, 0] if np.hypot(*rotation[:2, 0]) >= np.hypot(*rotation[:2, 1]) else rotation[:, 1]
-    return float(np.arctan2(axis[1], axis[0]))
+    """Yaw of a frame about the vertical: the direction of its x axis, or of its y axis + 90
+    degrees when x is within 30 degrees of the vertical (a frame pointing along x)."""
+    if np.hypot(*rotation[:2, 0]) >= 0.5:
+        return float(np.arctan2(rotation[1, 0], rotation[0, 0]))
+    return float(np.arctan2(rotation[1, 1], rotation[0, 1]) - np.pi / 2)
 
 
 def object_frame(tcp_pose: np.ndarray) -> np.ndarray:
