@@ -1,0 +1,119 @@
+"""Cost of anchoring: the anchored transformer beside the stock one, at the same size.
+
+Prints, per config, the time of one denoising step (two transformer passes: conditional and
+unconditional, as with guidance > 1) and the peak memory of that step, for the stock
+CosmosTransformer3DModel and for ours with the render channels and trajectory tokens on.
+Configs: tiny and mid-size on the CPU; on a GPU also the paper's setting (2B-sized config,
+random weights, 189 frames, 3 views tiled 2x2, bf16), with frames per second of the
+transformer at 35 steps.
+
+    .venv/bin/python benchmarks/generate.py [--repeats 3] [--skip-2b]
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import resource
+import time
+
+import torch
+
+from anchordream_cosmos.tiny import TINY_TRANSFORMER, TRANSFORMER_2B
+from anchordream_cosmos.transformer import AnchoredCosmosTransformer3DModel
+
+MID = dict(TINY_TRANSFORMER, num_attention_heads=8, attention_head_dim=64, num_layers=8, mlp_ratio=4.0,
+           text_embed_dim=1024, adaln_lora_dim=64, max_size=(64, 128, 128))
+
+# name, config, latent (T, H, W), text tokens, trajectory tokens, dtype
+CPU_CASES = [
+    ("tiny  (2 blocks, w32), 9 frames 64x64", TINY_TRANSFORMER, (3, 8, 8), 512, 16, torch.float32),
+    ("mid   (8 blocks, w512), 25 frames 256x256", MID, (7, 32, 32), 512, 512, torch.float32),
+]
+# 189 frames -> 48 latent frames; 3 views of 240x320 tiled 2x2 -> 480x640 -> 60x80 latents
+GPU_CASE = ("2B    (28 blocks, w2048), 189 frames, 3 views 2x2 480x640", TRANSFORMER_2B, (48, 60, 80),
+            512, 512, torch.bfloat16)
+
+
+def peak_bytes(device: torch.device) -> int:
+    if device.type == "cuda":
+        return torch.cuda.max_memory_allocated(device)
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def step(model, latents, text, anchored, traj, traj_mask, device):
+    b, c, t, h, w = latents.shape
+    timestep = torch.rand(b, 1, t, 1, 1, device=device, dtype=latents.dtype)
+    cond_mask = torch.zeros(b, 1, t, h, w, device=device, dtype=latents.dtype)
+    padding = torch.zeros(1, 1, h * 8, w * 8, device=device, dtype=latents.dtype)
+    extra = dict(anchor_latents=latents, trajectory=traj, trajectory_mask=traj_mask) if anchored else {}
+    for _ in range(2):  # conditional + unconditional pass
+        model(latents, timestep, text, condition_mask=cond_mask, padding_mask=padding, fps=16,
+              return_dict=False, **extra)
+
+
+def measure(model, anchored, case, device, repeats):
+    _, cfg, (t, h, w), text_len, traj_len, dtype = case
+    gen = torch.Generator().manual_seed(0)
+    latents = torch.randn(1, 16, t, h, w, generator=gen).to(device, dtype)
+    text = torch.randn(1, text_len, cfg["text_embed_dim"], generator=gen).to(device, dtype)
+    traj = torch.randn(1, traj_len, 9, generator=gen).to(device, dtype)
+    mask = torch.ones(1, traj_len, device=device, dtype=dtype)
+    with torch.no_grad():
+        step(model, latents, text, anchored, traj, mask, device)  # warm-up
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+            torch.cuda.reset_peak_memory_stats(device)
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            step(model, latents, text, anchored, traj, mask, device)
+            if device.type == "cuda":
+                torch.cuda.synchronize()
+            times.append(time.perf_counter() - start)
+    return min(times), peak_bytes(device)
+
+
+def run(case, device, repeats):
+    from diffusers import CosmosTransformer3DModel
+
+    name, cfg, *_, dtype = case
+    torch.manual_seed(0)
+    stock = CosmosTransformer3DModel(**cfg).to(device, dtype).eval()
+    stock_time, stock_peak = measure(stock, False, case, device, repeats)
+    anchored = AnchoredCosmosTransformer3DModel.from_stock(stock, anchor_init="copy", trajectory_length=case[4])
+    del stock
+    gc.collect()
+    if device.type == "cuda":
+        torch.cuda.empty_cache()
+    anchored = anchored.to(device, dtype).eval()
+    ours_time, ours_peak = measure(anchored, True, case, device, repeats)
+    del anchored
+    gc.collect()
+    mem = ("peak allocated" if device.type == "cuda" else "process peak RSS (monotonic)")
+    print(f"{name} on {device.type} {str(dtype).removeprefix('torch.')}:")
+    print(f"  stock    {stock_time * 1e3:9.1f} ms/step   {mem} {stock_peak / 2**20:9.0f} MiB")
+    print(f"  anchored {ours_time * 1e3:9.1f} ms/step   {mem} {ours_peak / 2**20:9.0f} MiB")
+    print(f"  overhead {ours_time / stock_time:9.3f}x time (goal <= 1.15x)")
+    return ours_time
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--skip-2b", action="store_true", help="skip the GPU 2B case")
+    parser.add_argument("--cpu-only", action="store_true", help="skip the GPU case even with a GPU")
+    args = parser.parse_args()
+    torch.set_num_threads(torch.get_num_threads())
+    for case in CPU_CASES:
+        run(case, torch.device("cpu"), args.repeats)
+    if torch.cuda.is_available() and not (args.skip_2b or args.cpu_only):
+        step_time = run(GPU_CASE, torch.device("cuda"), args.repeats)
+        print(f"  {torch.cuda.get_device_name()}: 189 frames x 35 steps -> "
+              f"{189 / (35 * step_time):.3f} frames/s (transformer only; T5 and VAE excluded)")
+    elif not torch.cuda.is_available():
+        print("no GPU visible: the 2B / 189-frame / 3-view bf16 case runs only on a GPU")
+
+
+if __name__ == "__main__":
+    main()
