@@ -108,6 +108,8 @@ def make_seed_data(root: str | Path, episodes: int = 5, seed: int = 0, fps: int 
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     root = Path(root)
+    if image_size is not None and image_size < 32:
+        raise AnchorDreamError(f"image_size {image_size} is too small for lerobot's video encoder; use 32 or more")
     if root.exists():
         if not overwrite:
             raise AnchorDreamError(f"{root} exists; remove it or pass overwrite=True")

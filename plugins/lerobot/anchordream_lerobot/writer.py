@@ -22,6 +22,9 @@ from anchordream.errors import AnchorDreamError
 
 from .features import WriterParams
 
+#: SVT-AV1, lerobot's default encoder, dies with SIGFPE on smaller frames (seen at 16 px)
+MIN_VIDEO_SIZE = 32
+
 
 def _features(first: Mapping[str, Any], use_videos: bool) -> dict:
     state, action = np.asarray(first["state"]), np.asarray(first["action"])
@@ -33,6 +36,10 @@ def _features(first: Mapping[str, Any], use_videos: bool) -> dict:
     }
     for cam, frames in first.get("videos", {}).items():
         h, w = np.asarray(frames).shape[1:3]
+        if use_videos and min(h, w) < MIN_VIDEO_SIZE:
+            raise AnchorDreamError(f"camera {cam!r}: {w}x{h} frames are too small for lerobot's video "
+                                   f"encoder (it crashes below {MIN_VIDEO_SIZE} px); render larger or "
+                                   "set output.params.use_videos: false")
         feats[f"observation.images.{cam}"] = {"dtype": "video" if use_videos else "image",
                                               "shape": (h, w, 3), "names": ["height", "width", "channels"]}
     return feats
