@@ -141,6 +141,8 @@ class MujocoRenderer(Renderer):
         width = max(self._view_width(c) for c in cameras)
         height = max(c.height for c in cameras)
         if width <= self._buffer_size[0] and height <= self._buffer_size[1]:
+            # another renderer in this process may have made its own context current
+            self._gl.make_current()
             return
         self._free_gl()
         self.model.vis.global_.offwidth = max(width, self._buffer_size[0])
