@@ -52,44 +52,50 @@ def step(model, latents, text, anchored, traj, traj_mask, device):
               return_dict=False, **extra)
 
 
-def measure(model, anchored, case, device, repeats):
+def inputs(case, device):
     _, cfg, (t, h, w), text_len, traj_len, dtype = case
     gen = torch.Generator().manual_seed(0)
     latents = torch.randn(1, 16, t, h, w, generator=gen).to(device, dtype)
     text = torch.randn(1, text_len, cfg["text_embed_dim"], generator=gen).to(device, dtype)
     traj = torch.randn(1, traj_len, 9, generator=gen).to(device, dtype)
-    mask = torch.ones(1, traj_len, device=device, dtype=dtype)
-    with torch.no_grad():
-        step(model, latents, text, anchored, traj, mask, device)  # warm-up
-        if device.type == "cuda":
-            torch.cuda.synchronize()
-            torch.cuda.reset_peak_memory_stats(device)
-        times = []
-        for _ in range(repeats):
-            start = time.perf_counter()
-            step(model, latents, text, anchored, traj, mask, device)
-            if device.type == "cuda":
-                torch.cuda.synchronize()
-            times.append(time.perf_counter() - start)
-    return min(times), peak_bytes(device)
+    return latents, text, traj, torch.ones(1, traj_len, device=device, dtype=dtype)
+
+
+def timed(model, anchored, args, device) -> tuple[float, int]:
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+        torch.cuda.reset_peak_memory_stats(device)
+    start = time.perf_counter()
+    step(model, *args[:2], anchored, *args[2:], device)
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    return time.perf_counter() - start, peak_bytes(device)
 
 
 def run(case, device, repeats):
+    """Both models side by side, timed alternately so that load from other processes on a
+    shared CPU hits both alike; the best of ``repeats`` is reported."""
     from diffusers import CosmosTransformer3DModel
 
     name, cfg, *_, dtype = case
     torch.manual_seed(0)
     stock = CosmosTransformer3DModel(**cfg).to(device, dtype).eval()
-    stock_time, stock_peak = measure(stock, False, case, device, repeats)
-    anchored = AnchoredCosmosTransformer3DModel.from_stock(stock, anchor_init="copy", trajectory_length=case[4])
-    del stock
+    anchored = AnchoredCosmosTransformer3DModel.from_stock(stock, anchor_init="copy",
+                                                           trajectory_length=case[4]).to(device, dtype).eval()
+    args = inputs(case, device)
+    results = {False: [], True: []}
+    with torch.no_grad():
+        for model, flag in ((stock, False), (anchored, True)):
+            timed(model, flag, args, device)  # warm-up
+        for _ in range(repeats):
+            for model, flag in ((stock, False), (anchored, True)):
+                results[flag].append(timed(model, flag, args, device))
+    del stock, anchored
     gc.collect()
     if device.type == "cuda":
         torch.cuda.empty_cache()
-    anchored = anchored.to(device, dtype).eval()
-    ours_time, ours_peak = measure(anchored, True, case, device, repeats)
-    del anchored
-    gc.collect()
+    (stock_time, stock_peak), (ours_time, ours_peak) = (min(results[f]) for f in (False, True))
+    stock_peak, ours_peak = (max(p for _, p in results[f]) for f in (False, True))
     mem = ("peak allocated" if device.type == "cuda" else "process peak RSS (monotonic)")
     print(f"{name} on {device.type} {str(dtype).removeprefix('torch.')}:")
     print(f"  stock    {stock_time * 1e3:9.1f} ms/step   {mem} {stock_peak / 2**20:9.0f} MiB")
