@@ -65,7 +65,10 @@ def raw_mujoco(renderer, traj, cams):
             mujoco.mj_kinematics(m, d)
             for c in cams:
                 r = engines[c.name]
-                free.lookat[:] = c.pose[:3, 3] + c.pose[:3, 2]
+                # the same viewpoint as a free camera (MuJoCo's own fovy, so not the same K)
+                f = c.pose[:3, 2]
+                free.lookat[:], free.distance = c.pose[:3, 3] + f, 1.0
+                free.azimuth, free.elevation = np.degrees(np.arctan2(f[1], f[0])), np.degrees(np.arcsin(f[2]))
                 r.update_scene(d, free, scene_option=renderer._option)
                 r.render()
                 r.enable_depth_rendering(); r.render(); r.disable_depth_rendering()
