@@ -97,9 +97,15 @@ def schema() -> None:
     print(json.dumps(manifest_schema(), indent=2))
 
 
-app.command(name="generate")(__import__("anchordream.commands.generate", fromlist=["generate"]).generate)
-app.command(name="render")(__import__("anchordream.commands.render", fromlist=["render_command"]).render_command)
-app.command(name="expand")(__import__("anchordream.commands.expand", fromlist=["expand_command"]).expand_command)
+from .commands.expand import expand_command  # noqa: E402  (command modules import lazily)
+from .commands.generate import generate  # noqa: E402
+from .commands.render import render_command  # noqa: E402
+from .commands.synthesize import synthesize_command  # noqa: E402
+
+app.command(name="expand")(expand_command)
+app.command(name="render")(render_command)
+app.command(name="generate")(generate)
+app.command(name="synthesize")(synthesize_command)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -205,13 +205,22 @@ class Manifest(Strict):
         """The folder relative paths resolve against."""
         return self._source.resolve().parent if self._source else Path.cwd()
 
+    def backbone_params(self) -> dict[str, Any]:
+        """What the backbone factory receives: ``params`` plus ``model`` and ``lora`` when set."""
+        params = dict(self.backbone.params)
+        if self.backbone.model is not None:
+            params.setdefault("model", self.backbone.model)
+        if self.backbone.lora:
+            params.setdefault("lora", list(self.backbone.lora))
+        return params
+
     def plugin_refs(self) -> list[tuple[str, str, tuple, dict]]:
         """(kind, name, field path of the params, params) for every plugin the task uses."""
         refs: list[tuple[str, str, tuple, dict]] = [
             ("dataset_reader", self.seed.reader, ("seed",), self.seed.params),
             ("embodiment", self.embodiment.name, ("embodiment",), self.embodiment.params),
             ("renderer", self.render.renderer, ("render",), self.render.params),
-            ("backbone", self.backbone.name, ("backbone",), self.backbone.params),
+            ("backbone", self.backbone.name, ("backbone",), self.backbone_params()),
             ("dataset_writer", self.output.writer, ("output",), self.output.params),
             ("executor", self.execution.executor, ("execution",), self.execution.params),
         ]
@@ -389,7 +398,9 @@ def check_plugins(manifest: Manifest, manager=None) -> None:
             component.validate(params)
         except ValidationError as exc:
             err = exc.errors()[0]
-            loc = (*path, "params", *err["loc"])
+            # model and lora are the backbone section's own fields, passed on as parameters
+            top = () if kind == "backbone" and err["loc"][:1] in (("model",), ("lora",)) else ("params",)
+            loc = (*path, *top, *err["loc"])
             if err["type"] == "extra_forbidden":
                 model = component.params_model()
                 known = ", ".join(model.model_fields) if model else ""

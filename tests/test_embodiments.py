@@ -87,6 +87,9 @@ def _full_configurations(robot, qs, rng):
 
 
 def test_pinocchio_mujoco_and_pybullet_see_the_same_robot(robot):
+    from anchordream.gl import select_gl_backend
+
+    select_gl_backend()  # mujoco fixes its GL backend at import; later render tests need it chosen
     import mujoco
     import pybullet
 

@@ -1,0 +1,47 @@
+"""`anchordream synthesize MANIFEST`: the whole of Algorithm 1, resumable (see pipeline.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+
+def summary_table(pipeline, done: dict) -> Table:
+    """One row per stage: what it did, how long it took (from pipeline.json)."""
+    table = Table(title=f"{pipeline.manifest.name}: {pipeline.out}")
+    for col in ("stage", "result", "seconds"):
+        table.add_column(col)
+    stages = pipeline.record.get("stages", {})
+    for stage, result in done.items():
+        entry = stages.get(stage, {})
+        if isinstance(result, str):
+            text = result
+        elif stage == "expand":
+            text = f"{entry.get('accepted')} of {entry.get('generated')} trajectories accepted"
+        elif stage == "render":
+            text = f"{entry.get('videos')} robot-only videos" + (
+                f", {len(entry['warnings'])} warning(s)" if entry.get("warnings") else "")
+        elif stage == "generate":
+            text = f"{entry.get('generated_now')} videos generated, {entry.get('reused')} reused"
+        else:
+            text = f"{entry.get('episodes')} episodes -> {entry.get('dataset')}"
+        table.add_row(stage, text, f"{entry.get('seconds', 0):.1f}")
+    return table
+
+
+def synthesize_command(
+    manifest: Annotated[Path, typer.Argument(help="Task manifest (YAML).")],
+    stages: Annotated[str, typer.Option(
+        help="Comma-separated stages to run: expand, render, generate, write.")] = "expand,render,generate,write",
+    force: Annotated[bool, typer.Option("--force", help="Re-run stages even if up to date.")] = False,
+) -> None:
+    """Expand, render, generate and write the synthetic dataset; up-to-date stages are skipped."""
+    from ..pipeline import Pipeline
+
+    pipeline = Pipeline.from_manifest(manifest)
+    done = pipeline.run(tuple(s.strip() for s in stages.split(",") if s.strip()), force=force)
+    Console().print(summary_table(pipeline, done))
