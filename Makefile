@@ -28,8 +28,7 @@ test: setup
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 demo: setup
-	$(VENV)/bin/anchordream plugins
-	$(VENV)/bin/anchordream schema > /dev/null && echo "manifest schema ok"
+	$(VENV)/bin/anchordream demo
 
 bench: setup
 	@for b in benchmarks/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

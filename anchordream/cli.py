@@ -97,7 +97,8 @@ def schema() -> None:
     print(json.dumps(manifest_schema(), indent=2))
 
 
-from .commands.expand import expand_command  # noqa: E402  (command modules import lazily)
+from .commands.demo import demo_command  # noqa: E402  (command modules import lazily)
+from .commands.expand import expand_command  # noqa: E402
 from .commands.generate import generate  # noqa: E402
 from .commands.render import render_command  # noqa: E402
 from .commands.synthesize import synthesize_command  # noqa: E402
@@ -106,6 +107,7 @@ app.command(name="expand")(expand_command)
 app.command(name="render")(render_command)
 app.command(name="generate")(generate)
 app.command(name="synthesize")(synthesize_command)
+app.command(name="demo")(demo_command)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,7 +2,7 @@
 
     python benchmarks/expand.py [--seeds 50] [--per-seed 10] [--workers N]
 
-Seeds are the scripted demos of examples/piper/make_seed_data.py (15 fps, about 10 s each);
+Seeds are the scripted demos of anchordream/demo/seed_demos.py (15 fps, about 10 s each);
 the chain is segment -> perturb_keystates (+/-10 cm, +/-0.3 rad) -> stitch -> ik ->
 feasibility, run through the process executor. Prints wall time (the goal is under 60 s),
 the seconds per operator summed over workers, and IK's share of the operators' time.
@@ -11,13 +11,11 @@ the seconds per operator summed over workers, and IK's share of the operators' t
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
 
 MANIFEST = """\
 version: 1
@@ -46,16 +44,14 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
 
-    spec = importlib.util.spec_from_file_location("make_seed_data", ROOT / "examples/piper/make_seed_data.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    from anchordream.demo.seed_demos import make_seed_data
     from anchordream.expand.runner import expand_manifest
     from anchordream.manifest import load_manifest
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         started = time.perf_counter()
-        seed = module.make_seed_data(tmp / "seed", episodes=args.seeds, seed=0, fps=15)
+        seed = make_seed_data(tmp / "seed", episodes=args.seeds, seed=0, fps=15)
         print(f"seed data: {args.seeds} scripted demos in {time.perf_counter() - started:.1f} s (not counted)")
         path = tmp / "manifest.yaml"
         path.write_text(MANIFEST.format(seed=seed, per_seed=args.per_seed, workers=args.workers))

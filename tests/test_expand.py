@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import textwrap
 from pathlib import Path
@@ -24,15 +23,13 @@ from anchordream.plugins import get_manager
 from anchordream.trajectory import Trajectory, load_trajectories
 
 pytest.importorskip("lerobot")
-ROOT = Path(__file__).resolve().parents[1]
 RANGE, YAW = 0.06, 0.25
 
 
 def _make_seed_data():
-    spec = importlib.util.spec_from_file_location("make_seed_data", ROOT / "examples/piper/make_seed_data.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.make_seed_data
+    from anchordream.demo.seed_demos import make_seed_data
+
+    return make_seed_data
 
 
 def write_manifest(folder: Path, seed: Path, *, operators: str, per_seed: int = 4,

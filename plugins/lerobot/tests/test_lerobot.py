@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -12,15 +11,13 @@ import anchordream
 from anchordream.errors import AnchorDreamError
 
 pytest.importorskip("lerobot")
-ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.fixture(scope="module")
 def seed_dir(tmp_path_factory) -> Path:
-    spec = importlib.util.spec_from_file_location("make_seed_data", ROOT / "examples/piper/make_seed_data.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.make_seed_data(tmp_path_factory.mktemp("seed") / "piper", episodes=2, seed=4, fps=10,
+    from anchordream.demo.seed_demos import make_seed_data
+
+    return make_seed_data(tmp_path_factory.mktemp("seed") / "piper", episodes=2, seed=4, fps=10,
                                  image_size=32)
 
 

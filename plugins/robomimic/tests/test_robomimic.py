@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -13,14 +12,12 @@ import pytest
 import anchordream
 from anchordream.errors import AnchorDreamError
 
-ROOT = Path(__file__).resolve().parents[3]
 
 
 def _scripted_demo():
-    spec = importlib.util.spec_from_file_location("make_seed_data", ROOT / "examples/piper/make_seed_data.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.scripted_demo
+    from anchordream.demo.seed_demos import scripted_demo
+
+    return scripted_demo
 
 
 @pytest.fixture(scope="module")
