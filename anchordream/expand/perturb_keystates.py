@@ -10,7 +10,6 @@ Free-space segments keep their old path until ``stitch`` rebuilds them.
 
 from __future__ import annotations
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..errors import AnchorDreamError
