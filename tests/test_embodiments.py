@@ -198,3 +198,19 @@ def test_pickles_for_worker_processes(robot):
     assert "kinematics" not in copy.__dict__
     assert np.allclose(copy.fk(copy.home, "tcp"), robot.fk(robot.home, "tcp"))
     assert copy.collisions(copy.home) == []
+
+
+def test_committed_piper_description_is_what_the_script_generates(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    piper = anchordream.embodiment("piper")
+    script = Path(__file__).resolve().parents[1] / "embodiments/piper/scripts/generate_description.py"
+    spec = importlib.util.spec_from_file_location("generate_piper_description", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    urdf, mjcf = module.generate(tmp_path)
+    committed = piper.urdf_path.parent
+    rerun = "python embodiments/piper/scripts/generate_description.py"
+    assert urdf.read_text() == (committed / "piper.urdf").read_text(), f"piper.urdf is stale: {rerun}"
+    assert mjcf.read_text() == (committed / "piper.xml").read_text(), f"piper.xml is stale: {rerun}"
