@@ -6,7 +6,13 @@ plugins that need them, when a component is first built.
 
 from __future__ import annotations
 
+from importlib.metadata import PackageNotFoundError, version
 from typing import Any
+
+try:  # first: the modules below read it
+    __version__ = version("anchordream")
+except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0.0.0+unknown"
 
 from . import embodiment as _embodiment_module  # noqa: F401  (first, so the function below wins the name)
 from . import renderer as _renderer_module  # noqa: F401  (likewise for anchordream.renderer)
@@ -14,13 +20,13 @@ from . import backbone as _backbone_module  # noqa: F401  (likewise for anchordr
 from .errors import AnchorDreamError, ManifestError, PluginError
 from .hookspecs import hookimpl
 from .manifest import Manifest, load_manifest
+from .pipeline import Pipeline
 from .plugins import get_manager
-
-__version__ = "0.1.0"
+from .trajectory import Trajectory, load_trajectories
 
 __all__ = [
     "AnchorDreamError", "ManifestError", "PluginError", "Manifest", "hookimpl",
-    "load_manifest", "get_manager", "embodiment", "renderer", "operator", "backbone",
+    "load_manifest", "get_manager", "Pipeline", "Trajectory", "load_trajectories", "embodiment", "renderer", "operator", "backbone",
     "dataset_reader", "dataset_writer", "executor", "__version__",
 ]
 
