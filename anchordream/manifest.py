@@ -214,6 +214,13 @@ class Manifest(Strict):
             params.setdefault("lora", list(self.backbone.lora))
         return params
 
+    def executor_params(self) -> dict[str, Any]:
+        """What the executor factory receives: ``params`` plus ``workers`` when set."""
+        params = dict(self.execution.params)
+        if self.execution.workers is not None:
+            params.setdefault("workers", self.execution.workers)
+        return params
+
     def plugin_refs(self) -> list[tuple[str, str, tuple, dict]]:
         """(kind, name, field path of the params, params) for every plugin the task uses."""
         refs: list[tuple[str, str, tuple, dict]] = [
@@ -222,12 +229,15 @@ class Manifest(Strict):
             ("renderer", self.render.renderer, ("render",), self.render.params),
             ("backbone", self.backbone.name, ("backbone",), self.backbone_params()),
             ("dataset_writer", self.output.writer, ("output",), self.output.params),
-            ("executor", self.execution.executor, ("execution",), self.execution.params),
+            ("executor", self.execution.executor, ("execution",), self.executor_params()),
         ]
         for i, op in enumerate(self.expand.operators):
             refs.append(("operator", op.name, ("expand", "operators", i), op.params))
         return refs
 
+
+#: section fields handed to the plugin as parameters (see Manifest.backbone_params / executor_params)
+_LIFTED = {"backbone": ("model", "lora"), "executor": ("workers",)}
 
 _NAME_FIELD = {"dataset_reader": "reader", "renderer": "renderer", "dataset_writer": "writer",
                "executor": "executor"}
@@ -398,8 +408,8 @@ def check_plugins(manifest: Manifest, manager=None) -> None:
             component.validate(params)
         except ValidationError as exc:
             err = exc.errors()[0]
-            # model and lora are the backbone section's own fields, passed on as parameters
-            top = () if kind == "backbone" and err["loc"][:1] in (("model",), ("lora",)) else ("params",)
+            # fields of the section itself that are passed on as parameters
+            top = () if err["loc"][0] in _LIFTED.get(kind, ()) else ("params",)
             loc = (*path, *top, *err["loc"])
             if err["type"] == "extra_forbidden":
                 model = component.params_model()

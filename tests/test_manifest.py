@@ -129,3 +129,8 @@ def test_schema_is_json_schema(capsys):
 def test_version_flag(capsys):
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.startswith("anchordream 0.1.0")
+
+
+def test_section_fields_passed_to_plugins_are_checked_there(write_manifest, toy_plugins):
+    e = error_of(write_manifest(TOY_MANIFEST + "execution: {executor: serial, workers: 2}\n"))
+    assert e.field == "execution.workers" and "unknown parameter 'workers' for executor 'serial'" in e.message

@@ -179,10 +179,7 @@ def expand_manifest(manifest) -> dict[str, Any]:
 
     jobs = [ExpandJob(i, seeds, manifest.expand.per_seed, manifest.expand.seed, manifest.embodiment.name,
                       emb_params, specs[split:]) for i in range(len(seeds))]
-    params = dict(manifest.execution.params)
-    if manifest.execution.workers is not None:
-        params.setdefault("workers", manifest.execution.workers)
-    executor = anchordream.executor(manifest.execution.executor, **params)
+    executor = anchordream.executor(manifest.execution.executor, **manifest.executor_params())
     results = executor.map(run_job, jobs, description="expanding")
 
     accepted = [t for r in results for t in r["accepted"]]
