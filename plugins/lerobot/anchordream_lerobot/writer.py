@@ -11,6 +11,7 @@ Features: ``observation.state``, ``action``, ``observation.images.<camera>``.
 from __future__ import annotations
 
 import itertools
+import os
 import shutil
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -24,6 +25,12 @@ from .features import WriterParams
 
 #: SVT-AV1, lerobot's default encoder, dies with SIGFPE on smaller frames (seen at 16 px)
 MIN_VIDEO_SIZE = 32
+
+
+def quiet_video_encoder() -> None:
+    """LeRobot encodes with SVT-AV1, which prints its whole configuration per video at its
+    default log level; keep errors only, unless the user chose a level."""
+    os.environ.setdefault("SVT_LOG", "1")
 
 
 def _features(first: Mapping[str, Any], use_videos: bool) -> dict:
@@ -76,6 +83,7 @@ class LeRobotWriter:
     def write(self, path: str | Path, episodes: Iterable[Mapping[str, Any]], fps: float) -> Path:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+        quiet_video_encoder()
         path = Path(path)
         if path.exists() and not self.params.overwrite:
             raise AnchorDreamError(f"output dataset {path} already exists; remove it or set "
