@@ -217,11 +217,35 @@ def _mesh_file(filename: str, urdf: Path, package_dirs: list[Path]) -> Path:
     return path if path.is_absolute() else (urdf.parent / path).resolve()
 
 
+def merged_obj(path: Path, cache: Path) -> Path:
+    """``path`` itself, or a copy in ``cache`` with its objects merged into one.
+
+    MuJoCo's OBJ decoder keeps only the first object (``o``/``g``) of a file, so a visual
+    mesh exported in parts (pybullet's Panda link3, link5, link6, hand) would lose most of
+    its faces. OBJ indices are global to the file, so dropping the object lines merges them.
+    """
+    text = path.read_text(errors="replace")
+    lines = text.splitlines()
+    if sum(line.startswith(("o ", "g ")) for line in lines) <= 1:
+        return path
+    digest = hashlib.sha1(text.encode()).hexdigest()[:16]
+    out = cache / f"{path.stem}-{digest}.obj"
+    if not out.exists():
+        cache.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=cache, prefix=f".{out.name}.", suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            f.write("\n".join(line for line in lines if not line.startswith(("o ", "g ", "usemtl ", "mtllib "))))
+        os.replace(tmp, out)
+    return out
+
+
 def write_mjcf(urdf: Path, out: Path, package_dirs: list[Path] = ()) -> Path:
     """Write an MJCF with one body per URDF link (same names), its joints, limits and geoms.
 
     Visual geoms go in group 1 without contacts; collision geoms in group 3. Mimic joints
-    become equality constraints. The file is written to a temporary name, then renamed.
+    become equality constraints. Multi-object OBJ meshes point at merged copies (see
+    :func:`merged_obj`) kept in an ``obj`` folder beside ``out``. The file is written to a
+    temporary name, then renamed.
     """
     package_dirs = [Path(p) for p in package_dirs]
     root = ET.parse(urdf).getroot()
@@ -269,6 +293,8 @@ def write_mjcf(urdf: Path, out: Path, package_dirs: list[Path] = ()) -> Path:
                     attrs.update(type="sphere", size=geom.get("radius"))
                 elif geom.tag == "mesh":
                     file = _mesh_file(geom.get("filename"), urdf, package_dirs)
+                    if file.suffix.lower() == ".obj" and file.is_file():
+                        file = merged_obj(file, Path(out).parent / "obj")
                     scale = geom.get("scale", "1 1 1")
                     key = (file, scale)
                     if key not in meshes:
@@ -339,6 +365,10 @@ def write_mjcf(urdf: Path, out: Path, package_dirs: list[Path] = ()) -> Path:
         f.write(ET.tostring(mj, encoding="unicode"))
     os.replace(tmp, out)
     return out
+
+
+#: bumped whenever write_mjcf's output changes, so that cached MJCF files are regenerated
+MJCF_FORMAT = 2
 
 
 def _cache_dir() -> Path:
@@ -430,7 +460,7 @@ class Embodiment:
     def mjcf_path(self) -> Path:
         """The MJCF (same link names as the URDF); generated into the cache on first use."""
         if self._mjcf is None:
-            digest = hashlib.sha256(str(self.urdf_path).encode() + self.urdf_path.read_bytes()
+            digest = hashlib.sha256(f"{MJCF_FORMAT}|{self.urdf_path}".encode() + self.urdf_path.read_bytes()
                                     + "|".join(map(str, self.package_dirs)).encode()).hexdigest()[:16]
             out = _cache_dir() / f"{self.name}-{digest}.xml"
             if not out.exists():

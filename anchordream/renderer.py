@@ -8,8 +8,10 @@ checked here, once, so every engine fails the same way on bad input.
 
 Output per camera: RGB (T, H, W, 3) uint8 on a plain background, the robot mask (T, H, W)
 bool, depth (T, H, W) float32 in metres along the optical axis (0 where there is no robot)
-and, where the engine gives it, per-link segmentation (T, H, W) int16 indexing
-:attr:`RenderResult.link_names` (-1 for background).
+and, when asked for (``segmentation=True``) and the engine gives it, per-link segmentation
+(T, H, W) int16 indexing :attr:`RenderResult.link_names` (-1 for background). Without it
+the mask is where the depth is non-zero: only the robot is drawn, so that needs no extra
+pass, while segmentation costs MuJoCo a second one.
 """
 
 from __future__ import annotations
@@ -77,7 +79,7 @@ class RenderResult:
 class RendererParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
     background: tuple[int, int, int] = Field((0, 0, 0), description="background RGB, 0-255")
-    segmentation: bool = Field(True, description="also return per-link segmentation")
+    segmentation: bool = Field(False, description="also return per-link segmentation (slower)")
 
 
 class Renderer(ABC):
@@ -86,7 +88,7 @@ class Renderer(ABC):
     name = "renderer"
     Params = RendererParams
 
-    def __init__(self, embodiment, background: RGB = (0, 0, 0), segmentation: bool = True):
+    def __init__(self, embodiment, background: RGB = (0, 0, 0), segmentation: bool = False):
         if any(not 0 <= c <= 255 for c in background) or len(background) != 3:
             raise AnchorDreamError(f"{self.name}: background must be 3 values in 0-255, got {background}")
         self.embodiment = embodiment

@@ -64,8 +64,25 @@ def test_render_outputs_and_determinism(scene):
         assert (first.depth[~first.mask] == 0).all()
         distance = np.linalg.norm(np.asarray(VIEW[robot.name][0]))
         assert 0.2 < np.median(first.depth[first.mask]) < distance + 0.5
-        assert set(np.unique(first.segmentation)) - {-1} <= set(range(len(r.link_names)))
+        assert first.segmentation is None  # off by default: it costs MuJoCo a second pass
         np.testing.assert_array_equal(first.rgb, again.rgb)
+
+
+def test_segmentation_on_request_labels_the_mask_by_link(scene):
+    robot, renderers = scene
+    traj, cam = sweep(robot, 2), front_camera(robot, 64, 48)
+    for name, plain in renderers.items():
+        with anchordream.renderer(name, robot, segmentation=True) as r:
+            labelled = r.render(traj, [cam])["front"]
+        unlabelled = plain.render(traj, [cam])["front"]
+        assert labelled.segmentation.dtype == np.int16
+        # the mask from the depth buffer and the one from the segmentation are the same
+        np.testing.assert_array_equal(labelled.mask, unlabelled.mask)
+        np.testing.assert_array_equal(labelled.rgb, unlabelled.rgb)
+        np.testing.assert_array_equal(labelled.segmentation >= 0, labelled.mask)
+        links = set(np.unique(labelled.segmentation)) - {-1}
+        assert links <= set(range(len(r.link_names))) and len(links) >= 3, (name, links)
+        assert {r.link_names[i] for i in links} <= set(robot.links)
 
 
 def test_flange_projects_into_the_mask(scene):

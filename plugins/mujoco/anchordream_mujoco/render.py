@@ -11,14 +11,13 @@ frustum whose top/bottom come from fy and cy and whose centre comes from cx. MuJ
 the frustum's left/right from the viewport's aspect ratio, which only fits square pixels:
 for fx != fy the view is drawn at width W * fy / fx and resampled to W columns.
 
-One ``mjr_render`` gives RGB and depth together; per-link segmentation is a second pass
-with MuJoCo's id colours.
+One ``mjr_render`` gives RGB and depth together, and the robot mask comes from the depth
+buffer (nothing else is drawn). Per-link segmentation, when asked for, is a second pass with
+MuJoCo's id colours, so it is off by default.
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
 import warnings
 from pathlib import Path
 
@@ -38,47 +37,17 @@ VISIBLE_GROUPS = (0, 1, 2)
 HIDDEN_GROUP = 5
 
 
-def merged_obj(path: Path) -> Path:
-    """``path`` itself, or a cached copy with its objects merged into one.
-
-    MuJoCo's OBJ decoder keeps only the first object (``o``/``g``) of a file, so a visual
-    mesh exported in parts (pybullet's Panda link5, link6, hand) would lose most of its
-    faces. OBJ indices are global to the file, so dropping the object lines merges them.
-    """
-    text = path.read_text(errors="replace")
-    lines = text.splitlines()
-    if sum(line.startswith(("o ", "g ")) for line in lines) <= 1:
-        return path
-    digest = hashlib.sha1(text.encode()).hexdigest()[:16]
-    cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "anchordream" / "obj"
-    out = cache / f"{path.stem}-{digest}.obj"
-    if not out.exists():
-        cache.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(out.name + f".{os.getpid()}.tmp")
-        tmp.write_text("\n".join(line for line in lines if not line.startswith(("o ", "g ", "usemtl ", "mtllib "))))
-        tmp.replace(out)
-    return out
-
-
 def load_model(path: Path) -> mujoco.MjModel:
-    """Compile the MJCF with every multi-object OBJ mesh merged (see :func:`merged_obj`)."""
-    spec = mujoco.MjSpec.from_file(str(path))
-    mesh_dir = path.parent / (spec.compiler.meshdir or "")
-    for mesh in spec.meshes:
-        if mesh.file.lower().endswith(".obj"):
-            file = Path(mesh.file) if Path(mesh.file).is_absolute() else mesh_dir / mesh.file
-            if file.is_file():
-                mesh.file = str(merged_obj(file))
     with warnings.catch_warnings():
         # texture coordinates are never used: the robot is drawn in its material colours
         warnings.filterwarnings("ignore", message=".*texture coordinate")
-        return spec.compile()
+        return mujoco.MjModel.from_xml_path(str(path))
 
 
 class MujocoRenderer(Renderer):
     name = "mujoco"
 
-    def __init__(self, embodiment, background=(0, 0, 0), segmentation: bool = True):
+    def __init__(self, embodiment, background=(0, 0, 0), segmentation: bool = False):
         super().__init__(embodiment, background, segmentation)
         path = embodiment.mjcf_path
         try:
@@ -100,7 +69,7 @@ class MujocoRenderer(Renderer):
         # geom id -> link index (segmentation); geoms on the world body belong to the base
         self._geom_link = np.maximum(m.geom_bodyid - 1, 0).astype(np.int16)
         # no multisampling: edge pixels are either robot or background, exactly as the
-        # segmentation pass says (and llvmpipe renders faster)
+        # depth buffer (the mask) says (and llvmpipe renders faster)
         m.vis.quality.offsamples = 0
         m.light_active[:] = 0
         m.vis.headlight.active = 1
@@ -124,6 +93,8 @@ class MujocoRenderer(Renderer):
         self._buffer_size = (0, 0)
         self._scene_stale = True
         self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._column_maps: dict[tuple[int, int], np.ndarray] = {}
+        self._segid_link = np.zeros(0, np.int16)
 
     def _qpos_addresses(self, names: list[str]) -> np.ndarray:
         addresses = []
@@ -206,13 +177,34 @@ class MujocoRenderer(Renderer):
             gl_camera.frustum_far = self._far
             gl_camera.orthographic = 0
 
+    def _columns(self, camera: CameraSpec, view_width: int) -> np.ndarray | None:
+        """Source column of each output column when the view is drawn wider (fx != fy)."""
+        if view_width == camera.width:
+            return None
+        key = (camera.width, view_width)
+        if key not in self._column_maps:
+            u = np.round((np.arange(camera.width) + 0.5) * view_width / camera.width - 0.5)
+            self._column_maps[key] = np.clip(u, 0, view_width - 1).astype(int)
+        return self._column_maps[key]
+
+    def _update_scene(self) -> None:
+        mujoco.mjv_updateScene(self.model, self.data, self._option, self._perturb, self._free_camera,
+                               mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        self._scene_stale = False
+        if self.segmentation:
+            # segmentation colour (segid + 1, 0 = background) -> link index
+            scene = self._scene
+            self._segid_link = np.full(scene.ngeom + 2, -1, np.int16)
+            for i in range(scene.ngeom):
+                g = scene.geoms[i]
+                if g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
+                    self._segid_link[g.segid + 1] = self._geom_link[g.objid]
+
     def _draw(self, camera: CameraSpec, T_base_camera: np.ndarray, rgb: np.ndarray,
               depth: np.ndarray, segmentation: np.ndarray | None) -> None:
-        m, scene, ctx = self.model, self._scene, self._context
+        scene, ctx = self._scene, self._context
         if self._scene_stale:
-            mujoco.mjv_updateScene(m, self.data, self._option, self._perturb, self._free_camera,
-                                   mujoco.mjtCatBit.mjCAT_ALL, scene)
-            self._scene_stale = False
+            self._update_scene()
         width, height = self._view_width(camera), camera.height
         self._set_camera(camera, T_base_camera, width)
         viewport = mujoco.MjrRect(0, 0, width, height)
@@ -222,17 +214,16 @@ class MujocoRenderer(Renderer):
         rgb_buf, depth_buf = self._buffers[key]
         mujoco.mjr_render(viewport, scene, ctx)
         mujoco.mjr_readPixels(rgb_buf, depth_buf, viewport, ctx)
-        columns = None if width == camera.width else \
-            np.clip(np.round((np.arange(camera.width) + 0.5) * width / camera.width - 0.5), 0, width - 1).astype(int)
+        columns = self._columns(camera, width)
         # GL rows run bottom-up
         src_rgb, src_depth = rgb_buf[::-1], depth_buf[::-1]
         if columns is not None:
             src_rgb, src_depth = src_rgb[:, columns], src_depth[:, columns]
         rgb[:] = src_rgb
         near, far = self._near, self._far
-        background = src_depth >= 1.0
+        # the depth buffer is cleared to 1 and only the robot is drawn: < 1 is the robot
         np.divide(near * far, far - src_depth * (far - near), out=depth)
-        depth[background] = 0
+        depth[src_depth >= 1.0] = 0
         if segmentation is not None:
             scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 1
             scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 1
@@ -245,10 +236,6 @@ class MujocoRenderer(Renderer):
             ids = rgb_buf[::-1].astype(np.int32)
             if columns is not None:
                 ids = ids[:, columns]
-            segid = ids[..., 0] | (ids[..., 1] << 8) | (ids[..., 2] << 16)  # segid + 1, 0 = background
-            lookup = np.full(scene.ngeom + 2, -1, np.int16)
-            for i in range(scene.ngeom):
-                g = scene.geoms[i]
-                if g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
-                    lookup[g.segid + 1] = self._geom_link[g.objid]
-            segmentation[:] = lookup[np.minimum(segid, scene.ngeom + 1)]
+            segid = ids[..., 0] | (ids[..., 1] << 8) | (ids[..., 2] << 16)
+            lookup = self._segid_link
+            segmentation[:] = lookup[np.minimum(segid, len(lookup) - 1)]

@@ -4,12 +4,19 @@ The embodiment's URDF is loaded in a private DIRECT client with a fixed base at 
 (the robot base frame). Cameras become PyBullet's OpenGL-style matrices here: the view
 matrix is the inverse of the camera pose with y and z flipped (OpenGL looks down -z with
 y up), and the projection matrix is built from K directly, principal point included, with
-OpenCV's pixel-centre convention (see :func:`projection_matrix`). Depth comes back from the depth buffer, linearised to
-metres along the optical axis; the object-and-link segmentation gives the robot mask and
-per-link labels, and the background is painted black from it.
+OpenCV's pixel-centre convention (see :func:`projection_matrix`). Depth comes back from the
+depth buffer, linearised to metres along the optical axis; the depth buffer is cleared to 1
+and only the robot is drawn, so the robot mask is where it is below 1. Per-link labels come
+from PyBullet's object-and-link segmentation when asked for (off by default).
+
+A PyBullet built without numpy (``pybullet.isNumpyEnabled()`` false, as a source build is)
+returns the images as tuples of Python numbers; converting those is most of our cost, so
+it goes through ``bytes``/``array`` (C loops) rather than ``np.asarray``.
 """
 
 from __future__ import annotations
+
+import array
 
 import numpy as np
 
@@ -22,6 +29,9 @@ import pybullet
 #: OpenCV camera axes -> OpenGL camera axes (x right, y up, looking down -z)
 CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
 NEAR, FAR = 0.01, 20.0
+#: neutral lighting from the camera (the direction is set per view), no shadows
+LIGHTING = dict(shadow=0, lightColor=(1, 1, 1), lightAmbientCoeff=0.5, lightDiffuseCoeff=0.5,
+                lightSpecularCoeff=0.05)
 
 
 def projection_matrix(camera: CameraSpec, near: float = NEAR, far: float = FAR) -> np.ndarray:
@@ -44,6 +54,15 @@ def projection_matrix(camera: CameraSpec, near: float = NEAR, far: float = FAR) 
     return P
 
 
+def image_array(values, typecode: str) -> np.ndarray:
+    """A flat array of one of ``getCameraImage``'s images (an array already, or a tuple)."""
+    if isinstance(values, np.ndarray):
+        return values.reshape(-1)
+    if typecode == "B":
+        return np.frombuffer(bytes(values), np.uint8)
+    return np.frombuffer(array.array(typecode, values), np.dtype(typecode))
+
+
 def view_matrix(T_base_camera: np.ndarray) -> np.ndarray:
     """OpenGL view matrix (row-major 4x4) of an OpenCV camera pose."""
     return invert_pose(T_base_camera @ CV_TO_GL)
@@ -52,7 +71,7 @@ def view_matrix(T_base_camera: np.ndarray) -> np.ndarray:
 class PybulletRenderer(Renderer):
     name = "pybullet"
 
-    def __init__(self, embodiment, background=(0, 0, 0), segmentation: bool = True):
+    def __init__(self, embodiment, background=(0, 0, 0), segmentation: bool = False):
         super().__init__(embodiment, background, segmentation)
         self._client = pybullet.connect(pybullet.DIRECT)
         c = self._client
@@ -78,6 +97,7 @@ class PybulletRenderer(Renderer):
             self._joint_index[name] = joints[name]
         self._arm_index = [self._joint_index[n] for n in self.arm_joints]
         self._finger_index = [self._joint_index[n] for n in self.finger_joints]
+        self._projections: dict[tuple, list[float]] = {}
 
     def close(self) -> None:
         if getattr(self, "_client", None) is not None:
@@ -102,23 +122,29 @@ class PybulletRenderer(Renderer):
         T[:3, 3] = state[4]
         return T
 
+    def _projection(self, camera: CameraSpec) -> list[float]:
+        key = (camera.width, camera.height, camera.K.tobytes())
+        if key not in self._projections:
+            self._projections[key] = projection_matrix(camera).T.ravel().tolist()
+        return self._projections[key]
+
     def _draw(self, camera: CameraSpec, T_base_camera: np.ndarray, rgb: np.ndarray,
               depth: np.ndarray, segmentation: np.ndarray | None) -> None:
-        view = view_matrix(T_base_camera)
-        projection = projection_matrix(camera)
+        H, W = camera.height, camera.width
+        flags = pybullet.ER_NO_SEGMENTATION_MASK if segmentation is None \
+            else pybullet.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX
         _, _, color, zbuffer, seg = pybullet.getCameraImage(
-            camera.width, camera.height,
-            viewMatrix=view.T.ravel().tolist(), projectionMatrix=projection.T.ravel().tolist(),
-            renderer=pybullet.ER_TINY_RENDERER, flags=pybullet.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
-            shadow=0, lightDirection=(-T_base_camera[:3, 2]).tolist(), lightColor=(1, 1, 1),
-            lightAmbientCoeff=0.5, lightDiffuseCoeff=0.5, lightSpecularCoeff=0.05,
-            physicsClientId=self._client)
-        seg = np.asarray(seg).reshape(camera.height, camera.width)
-        robot = seg >= 0
-        rgb[:] = np.asarray(color, dtype=np.uint8).reshape(camera.height, camera.width, 4)[..., :3]
-        rgb[~robot] = 0
-        z = np.asarray(zbuffer, dtype=np.float32).reshape(camera.height, camera.width)
+            W, H, viewMatrix=view_matrix(T_base_camera).T.ravel().tolist(),
+            projectionMatrix=self._projection(camera),
+            renderer=pybullet.ER_TINY_RENDERER, flags=flags,
+            **LIGHTING, lightDirection=(-T_base_camera[:3, 2]).tolist(), physicsClientId=self._client)
+        z = image_array(zbuffer, "f").reshape(H, W)
+        background = z >= 1.0
+        rgb[:] = image_array(color, "B").reshape(H, W, 4)[..., :3]
+        rgb[background] = 0
         np.divide(NEAR * FAR, FAR - (FAR - NEAR) * z, out=depth)
-        depth[~robot] = 0
+        depth[background] = 0
         if segmentation is not None:
-            segmentation[:] = np.where(robot, seg >> 24, -1)
+            labels = image_array(seg, "i").reshape(H, W)
+            # label = object id + (link index + 1) << 24; the robot is object 0, background -1
+            np.right_shift(labels, 24, out=segmentation, casting="unsafe")
