@@ -16,8 +16,10 @@ links and drops their names).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
+import inspect
 import math
 import os
 import tempfile
@@ -371,6 +373,13 @@ def write_mjcf(urdf: Path, out: Path, package_dirs: list[Path] = ()) -> Path:
 MJCF_FORMAT = 2
 
 
+@functools.cache
+def _keyword_options(cls: type, method: str) -> tuple[str, ...]:
+    """The keyword-only parameters of ``cls.method`` (signatures are slow to read: once)."""
+    return tuple(p.name for p in inspect.signature(getattr(cls, method)).parameters.values()
+                 if p.kind is inspect.Parameter.KEYWORD_ONLY)
+
+
 def _cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "anchordream" / "mjcf"
 
@@ -543,10 +552,22 @@ class Embodiment:
                                   f"got shape {T.shape}")
         return T
 
+    def _check_options(self, method: str, options: dict[str, Any]) -> dict[str, Any]:
+        """``options`` of the kinematics ``method``; an unknown one is an error listing them."""
+        if not options:
+            return options
+        known = _keyword_options(type(self.kinematics), method)
+        unknown = [k for k in options if k not in known]
+        if unknown:
+            raise EmbodimentError(f"{self.name}: unknown {method} option(s) {', '.join(map(repr, unknown))}; "
+                                  f"options: {', '.join(known)}")
+        return options
+
     def ik(self, T: Any, q_seed: Any = None, frame: str = "tcp", **options: Any) -> IKResult:
         """Joint values that put ``frame`` at pose ``T``; see :meth:`Kinematics.ik` for options."""
         q_seed = self.home if q_seed is None else self.check_configuration(q_seed)
         self.check_frame(frame)
+        options = self._check_options("ik", options)
         return self.kinematics.ik(self._check_target(T), q_seed, frame, **options)
 
     def ik_trajectory(self, poses: Any, q_seed: Any = None, frame: str = "tcp", **options: Any) -> TrajectoryIKResult:
@@ -556,11 +577,13 @@ class Embodiment:
         poses = self._check_target(poses)
         if poses.ndim != 3:
             raise EmbodimentError(f"{self.name}: ik_trajectory takes (T, 4, 4) poses, got {poses.shape}")
+        options = self._check_options("ik_trajectory", options)
         return self.kinematics.ik_trajectory(poses, q_seed, frame, **options)
 
     def reachable(self, T: Any, frame: str = "tcp", **options: Any) -> IKResult:
-        """Whether ``T`` can be reached inside the limits (IK from home, then random restarts)."""
+        """Whether ``T`` can be reached inside the limits (IK from home, canonical seeds, random restarts)."""
         self.check_frame(frame)
+        options = self._check_options("ik", options)
         return self.kinematics.reachable(self._check_target(T), self.home, frame, **options)
 
     def collisions(self, q: Any, gripper_width: float = 0.0, table_height: float | None | str = "default"

@@ -8,10 +8,17 @@ IK is Levenberg-Marquardt damped least squares on the frame error expressed in t
 itself (position error ``R^T (p* - p)``, rotation error ``log3(R^T R*)``), with weights on
 position and orientation, projected onto the joint limits after every step; a joint held
 at a limit that the step pushes further is left out of that step. A warm start
-(the previous waypoint) makes it converge in one or two steps along a trajectory; from a
-far seed it may need random restarts (``restarts``), drawn from a generator seeded by the
-caller so results repeat. It never returns a wrong ``q``: on failure ``q`` is ``None`` and
-``reason`` says why (``best_q`` holds the closest configuration found, for diagnosis).
+(the previous waypoint) makes it converge in one or two steps along a trajectory. From a
+far seed (the home pose) a local solver lands against a joint limit for about one target
+in four on these arms: the basin is wrong, not the step (adaptive damping or more
+iterations do not change it). So when the seed fails, ``ik`` tries a fixed list of
+canonical seeds, in order, derived from the limits and the target: postures (the seed's
+own, mid-range, then the 8 rows of an L8 orthogonal array at a quarter and three quarters
+of each joint's range), each with joint 1 turned toward the target's azimuth and then away
+from it (when joint 1 turns about the base z axis, as on most arms). Only then come random
+restarts (``restarts``), drawn from a generator seeded by the caller so results repeat. It
+never returns a wrong ``q``: on failure ``q`` is ``None`` and ``reason`` says why
+(``best_q`` holds the closest configuration found, for diagnosis).
 
 Collisions use the URDF's collision geometry through coal on the full model (fingers set
 from the gripper opening): self-collision between links that are not adjacent and not in
@@ -20,6 +27,7 @@ the allowed list, and contact with the table, a half-space below ``z = table_hei
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -31,6 +39,10 @@ import pinocchio as pin
 from .errors import AnchorDreamError
 
 TABLE = "table"
+#: the L8(2^7) orthogonal array: 8 rows in which every pair of columns meets each level
+#: pair equally often, so 8 postures spread over the joint ranges of up to 8 joints
+L8 = np.array([[0, 0, 0, 0, 0, 0, 0], [0, 0, 0, 1, 1, 1, 1], [0, 1, 1, 0, 0, 1, 1], [0, 1, 1, 1, 1, 0, 0],
+               [1, 0, 1, 0, 1, 0, 1], [1, 0, 1, 1, 0, 1, 0], [1, 1, 0, 0, 1, 1, 0], [1, 1, 0, 1, 0, 0, 1]])
 
 
 class KinematicsError(AnchorDreamError):
@@ -96,11 +108,51 @@ class Kinematics:
         for fname, (link, xyz, rpy) in frames.items():
             self._add_frame(self.model, fname, link, _placement(xyz, rpy))
         self.data = self.model.createData()  # after the frames: Data is sized for them
+        self._azimuth_sign = self._base_yaw_axis()
+        mid, span = (self.lower + self.upper) / 2, self.upper - self.lower
+        levels = L8[:, np.arange(self.n - 1) % L8.shape[1]]  # past 8 joints columns repeat
+        #: joints 2..n of the canonical postures after the seed's own
+        self._postures = [mid[1:], *(self.lower[1:] + (0.25 + 0.5 * row) * span[1:] for row in levels)]
         self._frame_ids: dict[str, int] = {}
         self._gripper_joints = list(gripper_joints)
         self._allowed = {frozenset(p) for p in allowed_pairs}
         self._table_ignore = set(table_ignore)
         self._collision: tuple | None = None
+
+    def _base_yaw_axis(self) -> float:
+        """+1 or -1 when joint 1 turns about the base z axis through the origin, else 0."""
+        q = pin.neutral(self.model)
+        pin.computeJointJacobians(self.model, self.data, q)
+        column = pin.getJointJacobian(self.model, self.data, 1, pin.WORLD)[:, 0]
+        linear, angular = column[:3], column[3:]
+        if np.linalg.norm(linear) < 1e-9 and abs(abs(angular[2]) - 1) < 1e-9:
+            return float(np.sign(angular[2]))
+        return 0.0
+
+    def _canonical_seeds(self, target: pin.SE3, q_seed: np.ndarray, fid: int):
+        """Seeds tried after ``q_seed``, in order (see the module docstring); lazily built."""
+        p = target.translation
+        for rest in (q_seed[1:], *self._postures):
+            q = np.concatenate([[0.0], rest])
+            if not self._azimuth_sign:
+                q[0] = q_seed[0]
+                yield q
+                continue
+            # turn the posture so that the frame's azimuth is the target's, then opposite
+            pin.forwardKinematics(self.model, self.data, q)
+            reach = pin.updateFramePlacement(self.model, self.data, fid).translation
+            turn = math.atan2(p[1], p[0]) - math.atan2(reach[1], reach[0])
+            for angle in (turn, turn + math.pi):
+                angle = (angle + math.pi) % (2 * math.pi) - math.pi
+                q = q.copy()
+                q[0] = min(max(self._azimuth_sign * angle, self.lower[0]), self.upper[0])
+                yield q
+
+    def _random_seeds(self, count: int, seed: int):
+        if count:
+            rng = np.random.default_rng(seed)
+            for _ in range(count):
+                yield rng.uniform(self.lower, self.upper)
 
     @staticmethod
     def _add_frame(model: pin.Model, name: str, link: str, offset: pin.SE3) -> None:
@@ -177,24 +229,24 @@ class Kinematics:
 
     def ik(self, T: np.ndarray, q_seed: np.ndarray, frame: str, *, pos_weight: float = 1.0,
            rot_weight: float = 1.0, pos_tol: float = 1e-4, rot_tol: float = 1e-3,
-           max_iters: int = 60, restarts: int = 0, seed: int = 0) -> IKResult:
+           max_iters: int = 60, canonical_seeds: bool = True, restarts: int = 0,
+           seed: int = 0) -> IKResult:
         """Solve for ``frame`` at ``T`` from ``q_seed``; ``rot_weight=0`` solves position only.
 
-        ``restarts`` random in-limit seeds are tried, in order, if the first solve fails.
+        If that fails, the canonical seeds (``canonical_seeds``), then ``restarts`` random
+        in-limit seeds are tried, in order; the first solution found is returned.
         """
         fid = self.frame_id(frame)
         target = pin.SE3(T[:3, :3], T[:3, 3]) if not isinstance(T, pin.SE3) else T
         w = np.array([pos_weight] * 3 + [rot_weight] * 3, dtype=float)
         check_rot = rot_weight > 0
-        rng = None
+        starts = itertools.chain(
+            [q_seed], self._canonical_seeds(target, q_seed, fid) if canonical_seeds else (),
+            self._random_seeds(restarts, seed))
         best = None
-        total = 0
-        for attempt in range(restarts + 1):
-            if attempt == 0:
-                q0 = q_seed
-            else:
-                rng = rng or np.random.default_rng(seed)
-                q0 = rng.uniform(self.lower, self.upper)
+        total = attempts = 0
+        for q0 in starts:
+            attempts += 1
             q, pe, re, its, ok = self._solve(target, q0, fid, w, pos_tol, rot_tol, max_iters, check_rot)
             total += its
             if ok:
@@ -206,17 +258,18 @@ class Kinematics:
                     if q[j] <= self.lower[j] + 1e-6 or q[j] >= self.upper[j] - 1e-6]
         why = (f"joint(s) {', '.join(at_limit)} at their limits" if at_limit
                else "no convergence (target out of reach or near a singularity)")
-        reason = (f"{self.name}: IK for {frame!r} did not converge after {restarts + 1} attempt(s): "
+        reason = (f"{self.name}: IK for {frame!r} did not converge after {attempts} attempt(s): "
                   f"{why}; closest {pe * 1000:.2f} mm / {math.degrees(re):.2f} deg")
         return IKResult(None, False, reason, pe, re, total, q)
 
     def ik_trajectory(self, poses: np.ndarray, q_seed: np.ndarray, frame: str, *,
                       max_joint_step: float | np.ndarray = 0.5, pos_weight: float = 1.0,
                       rot_weight: float = 1.0, pos_tol: float = 1e-4, rot_tol: float = 1e-3,
-                      max_iters: int = 60, restarts: int = 8, seed: int = 0) -> TrajectoryIKResult:
+                      max_iters: int = 60, canonical_seeds: bool = True, restarts: int = 8,
+                      seed: int = 0) -> TrajectoryIKResult:
         """Follow ``poses`` (T, 4, 4); each waypoint is warm-started from the last two.
 
-        Only the first waypoint may use random restarts; afterwards a step larger than
+        Only the first waypoint may use canonical seeds and random restarts; afterwards a step larger than
         ``max_joint_step`` (rad, scalar or per joint) is a branch flip and fails the trajectory.
         """
         fid = self.frame_id(frame)
@@ -226,7 +279,8 @@ class Kinematics:
         out = np.empty((n_steps, self.n))
         pos_err, rot_err = np.full(n_steps, np.nan), np.full(n_steps, np.nan)
         first = self.ik(poses[0], q_seed, frame, pos_weight=pos_weight, rot_weight=rot_weight,
-                        pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, restarts=restarts, seed=seed)
+                        pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters,
+                        canonical_seeds=canonical_seeds, restarts=restarts, seed=seed)
         pos_err[0], rot_err[0] = first.pos_err, first.rot_err
         if not first.success:
             return TrajectoryIKResult(None, False, f"waypoint 0: {first.reason}", 0, pos_err, rot_err,

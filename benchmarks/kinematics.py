@@ -4,7 +4,9 @@ Prints, per robot: pinocchio's raw FK + frame Jacobian (one C++ call pair, the f
 Python IK step pays), our ``fk`` (with its input checks), and trajectory IK per waypoint
 (``ik_trajectory``, warm-started from the previous waypoints) with its mean iterations;
 then IK success rates on random reachable targets (FK of random in-limit configurations):
-from a seed within 0.3 rad, from home alone, and from home with 8 random restarts.
+from a seed within 0.3 rad; from home with the default options (the seed, then the
+canonical seeds); from home alone (``canonical_seeds=False``); from home with 8 random
+restarts instead of the canonical seeds; with the mean time per solve from home.
 
     python benchmarks/kinematics.py [--repeat 20] [--targets 500]
 """
@@ -74,7 +76,8 @@ def main() -> None:
         err = f"{result.pos_err.max() * 1e3:.3f}mm/{math.degrees(result.rot_err.max()):.3f}d"
         print(f"{name:<7}{raw_us:>11.1f}{fk_us:>9.1f}{ik_us:>10.1f}{result.iterations / STEPS:>10.2f}{err:>16}")
     print(f"\nIK success on {args.targets} random reachable targets (tcp, 0.1 mm / 0.057 deg tolerance)")
-    print(f"{'robot':<7}{'near seed':>11}{'home':>8}{'home+8':>9}{'us/solve near':>15}")
+    print(f"{'robot':<7}{'near seed':>11}{'home':>8}{'seed only':>11}{'home+8 rnd':>12}"
+          f"{'us/solve near':>15}{'us/solve home':>15}")
     for name in ("piper", "panda"):
         robot = anchordream.embodiment(name)
         rng = np.random.default_rng(0)
@@ -84,10 +87,14 @@ def main() -> None:
         start = time.perf_counter()
         near = sum(robot.ik(T, s).success for T, s in zip(targets, seeds))
         near_us = (time.perf_counter() - start) / args.targets * 1e6
+        start = time.perf_counter()
         home = sum(robot.ik(T, robot.home).success for T in targets)
-        restarts = sum(robot.ik(T, robot.home, restarts=8).success for T in targets)
+        home_us = (time.perf_counter() - start) / args.targets * 1e6
+        alone = sum(robot.ik(T, robot.home, canonical_seeds=False).success for T in targets)
+        restarts = sum(robot.ik(T, robot.home, canonical_seeds=False, restarts=8).success for T in targets)
         n = args.targets
-        print(f"{name:<7}{near / n:>11.1%}{home / n:>8.1%}{restarts / n:>9.1%}{near_us:>15.0f}")
+        print(f"{name:<7}{near / n:>11.1%}{home / n:>8.1%}{alone / n:>11.1%}{restarts / n:>12.1%}"
+              f"{near_us:>15.0f}{home_us:>15.0f}")
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import anchordream
+from anchordream.errors import AnchorDreamError
 
 N_TARGETS = 200
 POS_TOL, ROT_TOL = 1e-3, math.radians(0.5)
@@ -51,15 +52,35 @@ def test_ik_from_a_nearby_seed(robot):
 
 
 def test_ik_from_home(robot):
-    """From the home pose; random restarts take over when home's basin misses the target."""
+    """One call from home with the default options: no random restarts, the canonical seeds."""
     qs, targets, _ = reachable_targets(robot, seed=1)
     successes = 0
     for T in targets:
-        result = robot.ik(T, robot.home, restarts=8)
+        result = robot.ik(T, robot.home)
         if result.success:
             successes += 1
             check_solution(robot, result, T)
     assert successes / len(qs) >= 0.90
+
+
+def test_canonical_seeds_are_what_lifts_ik_from_home(robot):
+    qs, targets, _ = reachable_targets(robot, n=60, seed=4)
+    alone = [robot.ik(T, robot.home, canonical_seeds=False) for T in targets]
+    again = [robot.ik(T, robot.home) for T in targets]
+    assert sum(r.success for r in again) > sum(r.success for r in alone)
+    # deterministic: the same call gives the same configuration
+    first = next(i for i, r in enumerate(again) if r.success and not alone[i].success)
+    assert np.array_equal(robot.ik(targets[first], robot.home).q, again[first].q)
+
+
+def test_unknown_ik_option_is_a_one_line_error(robot):
+    T = robot.fk(robot.home, "tcp")
+    with pytest.raises(AnchorDreamError, match=r"unknown ik option\(s\) 'tolerance'; options: pos_weight"):
+        robot.ik(T, robot.home, tolerance=1e-3)
+    with pytest.raises(AnchorDreamError, match=r"unknown ik_trajectory option\(s\) 'restart'"):
+        robot.ik_trajectory(T[None], robot.home, restart=2)
+    with pytest.raises(AnchorDreamError, match=r"unknown ik option"):
+        robot.reachable(T, retries=2)
 
 
 def test_failure_returns_no_configuration_and_a_reason(robot):
