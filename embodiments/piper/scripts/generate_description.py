@@ -32,12 +32,16 @@ ALPHA = [0.0, -math.pi / 2, 0.0, math.pi / 2, -math.pi / 2, math.pi / 2]
 D = [0.123, 0.0, 0.0, 0.25075, 0.0, 0.091]
 THETA_OFFSET = [0.0, math.radians(-172.22), math.radians(-102.78), 0.0, 0.0, 0.0]
 LIMITS = [(-2.618, 2.618), (0.0, 3.14), (-2.967, 0.0), (-1.745, 1.745), (-1.22, 1.22), (-2.094, 2.094)]
-# AgileX's rated joint speeds (deg/s 180, 195, 180, 225, 225, 225)
-VELOCITY = [3.14, 3.4, 3.14, 3.93, 3.93, 3.93]
+# the vendor's maximum joint speed, 3 rad/s on every joint (piper_sdk CHANGELOG.MD: joint
+# limit table and "maximum joint speed: [0, 3000], corresponding to [0, 3] rad/s")
+VELOCITY = [3.0] * 6
 EFFORT = [100.0, 100.0, 100.0, 10.0, 10.0, 10.0]
 # approximate masses of the real links (kg); the whole arm weighs about 4.2 kg
 MASS = [1.0, 0.6, 0.9, 0.6, 0.4, 0.3, 0.35]
-FINGER_BASE_Z, FINGER_LENGTH, HALF_STROKE = 0.09, 0.05, 0.035
+# finger pads from 9 cm past the flange (our estimate) to the tip at 14.5 cm, the end point
+# of the official gripper in piper_sdk's demo/V2/piper_read_tcp_pose.py; 35 mm stroke per
+# finger (the 0.07 m gripper range in piper_sdk's piper_param_manager.py)
+FINGER_BASE_Z, FINGER_LENGTH, HALF_STROKE = 0.09, 0.055, 0.035
 
 WHITE, DARK = "0.92 0.92 0.92 1", "0.15 0.15 0.17 1"
 

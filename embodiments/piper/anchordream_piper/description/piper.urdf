@@ -220,62 +220,62 @@
     <child link="link1" />
     <origin xyz="0 0 0.123" rpy="0 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-2.618" upper="2.618" velocity="3.14" effort="100.0" />
+    <limit lower="-2.618" upper="2.618" velocity="3.0" effort="100.0" />
   </joint>
   <joint name="joint2" type="revolute">
     <parent link="link1" />
     <child link="link2" />
     <origin xyz="0 0 0" rpy="1.57079632679 -0.135786615805 -3.14159265359" />
     <axis xyz="0 0 1" />
-    <limit lower="0.0" upper="3.14" velocity="3.4" effort="100.0" />
+    <limit lower="0.0" upper="3.14" velocity="3.0" effort="100.0" />
   </joint>
   <joint name="joint3" type="revolute">
     <parent link="link2" />
     <child link="link3" />
     <origin xyz="0.28503 0 0" rpy="0 0 -1.7938494052" />
     <axis xyz="0 0 1" />
-    <limit lower="-2.967" upper="0.0" velocity="3.14" effort="100.0" />
+    <limit lower="-2.967" upper="0.0" velocity="3.0" effort="100.0" />
   </joint>
   <joint name="joint4" type="revolute">
     <parent link="link3" />
     <child link="link4" />
     <origin xyz="-0.02198 -0.25075 0" rpy="1.57079632679 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-1.745" upper="1.745" velocity="3.93" effort="10.0" />
+    <limit lower="-1.745" upper="1.745" velocity="3.0" effort="10.0" />
   </joint>
   <joint name="joint5" type="revolute">
     <parent link="link4" />
     <child link="link5" />
     <origin xyz="0 0 0" rpy="-1.57079632679 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-1.22" upper="1.22" velocity="3.93" effort="10.0" />
+    <limit lower="-1.22" upper="1.22" velocity="3.0" effort="10.0" />
   </joint>
   <joint name="joint6" type="revolute">
     <parent link="link5" />
     <child link="link6" />
     <origin xyz="0 -0.091 0" rpy="1.57079632679 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-2.094" upper="2.094" velocity="3.93" effort="10.0" />
+    <limit lower="-2.094" upper="2.094" velocity="3.0" effort="10.0" />
   </joint>
   <link name="link7">
     <inertial>
-      <origin xyz="0 0.006 0.025" rpy="0 0 0" />
+      <origin xyz="0 0.006 0.0275" rpy="0 0 0" />
       <mass value="0.05" />
       <inertia ixx="1.8e-05" iyy="1.8e-05" izz="1.8e-05" ixy="0" ixz="0" iyz="0" />
     </inertial>
     <visual>
-      <origin xyz="0 0.006 0.025" rpy="0 0 0" />
+      <origin xyz="0 0.006 0.0275" rpy="0 0 0" />
       <geometry>
-        <box size="0.02 0.012 0.05" />
+        <box size="0.02 0.012 0.055" />
       </geometry>
       <material name="piper_white">
         <color rgba="0.92 0.92 0.92 1" />
       </material>
     </visual>
     <collision>
-      <origin xyz="0 0.006 0.025" rpy="0 0 0" />
+      <origin xyz="0 0.006 0.0275" rpy="0 0 0" />
       <geometry>
-        <box size="0.02 0.012 0.05" />
+        <box size="0.02 0.012 0.055" />
       </geometry>
     </collision>
   </link>
@@ -288,23 +288,23 @@
   </joint>
   <link name="link8">
     <inertial>
-      <origin xyz="0 -0.006 0.025" rpy="0 0 0" />
+      <origin xyz="0 -0.006 0.0275" rpy="0 0 0" />
       <mass value="0.05" />
       <inertia ixx="1.8e-05" iyy="1.8e-05" izz="1.8e-05" ixy="0" ixz="0" iyz="0" />
     </inertial>
     <visual>
-      <origin xyz="0 -0.006 0.025" rpy="0 0 0" />
+      <origin xyz="0 -0.006 0.0275" rpy="0 0 0" />
       <geometry>
-        <box size="0.02 0.012 0.05" />
+        <box size="0.02 0.012 0.055" />
       </geometry>
       <material name="piper_white">
         <color rgba="0.92 0.92 0.92 1" />
       </material>
     </visual>
     <collision>
-      <origin xyz="0 -0.006 0.025" rpy="0 0 0" />
+      <origin xyz="0 -0.006 0.0275" rpy="0 0 0" />
       <geometry>
-        <box size="0.02 0.012 0.05" />
+        <box size="0.02 0.012 0.055" />
       </geometry>
     </collision>
   </link>

@@ -46,16 +46,16 @@
                   <geom name="link6_collision_0" group="3" pos="0 0 -0.01" quat="0.7071067812 0 0 -0.7071067812" rgba="0.8 0.3 0.3 0.4" type="cylinder" size="0.032 0.01" />
                   <geom name="link6_collision_1" group="3" pos="0 0 0.045" quat="1 0 0 0" rgba="0.8 0.3 0.3 0.4" type="box" size="0.025 0.05 0.045" />
                   <body name="link7" pos="0 0 0.09" quat="1 0 0 0">
-                    <inertial mass="0.05" pos="0 0.006 0.025" fullinertia="1.8e-05 1.8e-05 1.8e-05 0 0 0" />
+                    <inertial mass="0.05" pos="0 0.006 0.0275" fullinertia="1.8e-05 1.8e-05 1.8e-05 0 0 0" />
                     <joint name="joint7" type="slide" axis="0 1 0" range="0 0.035" />
-                    <geom name="link7_visual_0" group="1" pos="0 0.006 0.025" quat="1 0 0 0" contype="0" conaffinity="0" density="0" rgba="0.92 0.92 0.92 1" type="box" size="0.01 0.006 0.025" />
-                    <geom name="link7_collision_0" group="3" pos="0 0.006 0.025" quat="1 0 0 0" rgba="0.8 0.3 0.3 0.4" type="box" size="0.01 0.006 0.025" />
+                    <geom name="link7_visual_0" group="1" pos="0 0.006 0.0275" quat="1 0 0 0" contype="0" conaffinity="0" density="0" rgba="0.92 0.92 0.92 1" type="box" size="0.01 0.006 0.0275" />
+                    <geom name="link7_collision_0" group="3" pos="0 0.006 0.0275" quat="1 0 0 0" rgba="0.8 0.3 0.3 0.4" type="box" size="0.01 0.006 0.0275" />
                   </body>
                   <body name="link8" pos="0 0 0.09" quat="1 0 0 0">
-                    <inertial mass="0.05" pos="0 -0.006 0.025" fullinertia="1.8e-05 1.8e-05 1.8e-05 0 0 0" />
+                    <inertial mass="0.05" pos="0 -0.006 0.0275" fullinertia="1.8e-05 1.8e-05 1.8e-05 0 0 0" />
                     <joint name="joint8" type="slide" axis="0 1 0" range="-0.035 0" />
-                    <geom name="link8_visual_0" group="1" pos="0 -0.006 0.025" quat="1 0 0 0" contype="0" conaffinity="0" density="0" rgba="0.92 0.92 0.92 1" type="box" size="0.01 0.006 0.025" />
-                    <geom name="link8_collision_0" group="3" pos="0 -0.006 0.025" quat="1 0 0 0" rgba="0.8 0.3 0.3 0.4" type="box" size="0.01 0.006 0.025" />
+                    <geom name="link8_visual_0" group="1" pos="0 -0.006 0.0275" quat="1 0 0 0" contype="0" conaffinity="0" density="0" rgba="0.92 0.92 0.92 1" type="box" size="0.01 0.006 0.0275" />
+                    <geom name="link8_collision_0" group="3" pos="0 -0.006 0.0275" quat="1 0 0 0" rgba="0.8 0.3 0.3 0.4" type="box" size="0.01 0.006 0.0275" />
                   </body>
                 </body>
               </body>
