@@ -1,9 +1,10 @@
 """The ``lerobot`` dataset_reader: seed demos from a local LeRobot v3 dataset.
 
-Read with lerobot's own ``LeRobotDataset`` (offline, from ``root``); only the tabular
-features are loaded, videos stay on disk. One :class:`~anchordream.Trajectory` per episode,
+Read with lerobot's own ``LeRobotDataset`` (offline, from ``root``); ``read`` loads only the
+tabular features, videos stay on disk. One :class:`~anchordream.Trajectory` per episode,
 id ``episode_<index>``, with the episode's task text and the dataset and episode in its
-provenance.
+provenance. ``read_videos`` decodes the mapped cameras' videos (training pairs them with
+renders of the same episodes).
 """
 
 from __future__ import annotations
@@ -91,3 +92,64 @@ class LeRobotReader:
                 id=f"episode_{ep:06d}",
                 provenance={"dataset": str(path), "episode": int(ep), "reader": "lerobot"}))
         return out
+
+    def read_videos(self, path: str | Path, episodes: list[int] | None = None,
+                    cameras: list[str] | None = None) -> list[dict[str, np.ndarray]]:
+        """Per episode (the order of :meth:`read`), {camera: (T, H, W, 3) uint8} for ``cameras``
+        (default: every mapped camera), decoded from the dataset's video files with PyAV."""
+        path = Path(path)
+        ds = open_dataset(path, self.params.repo_id, episodes)
+        self.check_features(ds.meta.features, path)
+        mapped = self.params.cameras
+        cameras = list(mapped) if cameras is None else cameras
+        if not cameras:
+            raise AnchorDreamError("no camera is mapped to a video feature; add seed.params.cameras "
+                                   "{camera: observation.images.<camera>} to the manifest")
+        for cam in cameras:
+            if cam not in mapped:
+                raise AnchorDreamError(
+                    f"camera {cam!r} is not mapped to a video feature; add seed.params.cameras.{cam}: "
+                    f"observation.images.<name> (mapped: {', '.join(mapped) or 'none'})")
+            feature = parse_ref(mapped[cam])[0]
+            if ds.meta.features[feature].get("dtype") != "video":
+                raise AnchorDreamError(f"seed.params.cameras.{cam}: feature {feature!r} is stored as "
+                                       f"{ds.meta.features[feature].get('dtype')} images; only video features are read")
+        episode_of = np.asarray(ds.hf_dataset.with_format("numpy")["episode_index"])
+        out = []
+        for ep in (episodes if episodes is not None else range(ds.meta.total_episodes)):
+            length = int(np.count_nonzero(episode_of == ep))
+            meta = ds.meta.episodes[int(ep)]
+            views = {}
+            for cam in cameras:
+                feature = parse_ref(mapped[cam])[0]
+                frames = _decode_span(path / ds.meta.get_video_file_path(int(ep), feature),
+                                      float(meta[f"videos/{feature}/from_timestamp"]), length, float(ds.fps))
+                if len(frames) != length:
+                    raise AnchorDreamError(
+                        f"seed dataset {path}: episode {ep} has {length} frames but its {feature!r} video "
+                        f"has {len(frames)}; the dataset's videos and tables disagree (re-encode or drop it)")
+                views[cam] = frames
+            out.append(views)
+        return out
+
+
+def _decode_span(video: Path, start: float, count: int, fps: float) -> np.ndarray:
+    """``count`` frames (count, H, W, 3) uint8 of ``video`` from ``start`` seconds on (fewer if
+    the file ends first); frames are matched to timestamps within half a frame."""
+    import av
+
+    if not video.is_file():
+        raise AnchorDreamError(f"video file {video} is missing; the dataset is incomplete")
+    half = 0.5 / fps
+    frames = []
+    with av.open(str(video)) as container:
+        stream = container.streams.video[0]
+        container.seek(max(0, int((start - half) / stream.time_base)), stream=stream, backward=True)
+        for frame in container.decode(stream):
+            when = float(frame.pts * stream.time_base)
+            if when < start - half:
+                continue
+            if len(frames) == count or when >= start + (count - 0.5) / fps:
+                break
+            frames.append(frame.to_ndarray(format="rgb24"))
+    return np.stack(frames) if frames else np.zeros((0, 0, 0, 3), np.uint8)
