@@ -9,9 +9,9 @@ itself (position error ``R^T (p* - p)``, rotation error ``log3(R^T R*)``), with 
 position and orientation, projected onto the joint limits after every step; a joint held
 at a limit that the step pushes further is left out of that step. A warm start
 (the previous waypoint) makes it converge in one or two steps along a trajectory. From a
-far seed (the home pose) a local solver lands against a joint limit for about one target
-in four on these arms: the basin is wrong, not the step (adaptive damping or more
-iterations do not change it). So when the seed fails, ``ik`` tries a fixed list of
+far seed (the home pose) a local solver ends against a joint limit for 28% of random
+reachable targets on PiPER, 11% on Panda: the basin is wrong, not the step (adaptive
+damping or more iterations do not change it). So when the seed fails, ``ik`` tries a fixed list of
 canonical seeds, in order, derived from the limits and the target: postures (the seed's
 own, mid-range, then the 8 rows of an L8 orthogonal array at a quarter and three quarters
 of each joint's range), each with joint 1 turned toward the target's azimuth and then away
