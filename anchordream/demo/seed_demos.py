@@ -25,7 +25,7 @@ from anchordream.errors import AnchorDreamError
 from anchordream.expand.poses import interpolate, min_jerk, rot_z
 
 TASK = "pick up the cube and place it on the target"
-GRASP_Z = 0.03      # TCP height at grasp and place, metres above the table
+GRASP_Z = 0.02      # TCP (fingertip) height at grasp and place, metres above the table
 HOVER_Z = 0.12      # TCP height above the cube / target
 CUBE = 0.04         # cube width: the gripper closes to this opening
 SPEED = 0.15        # mean TCP speed of a move, m/s
