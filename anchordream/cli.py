@@ -102,11 +102,13 @@ from .commands.expand import expand_command  # noqa: E402
 from .commands.generate import generate  # noqa: E402
 from .commands.render import render_command  # noqa: E402
 from .commands.synthesize import synthesize_command  # noqa: E402
+from .commands.train import train_command  # noqa: E402
 
 app.command(name="expand")(expand_command)
 app.command(name="render")(render_command)
 app.command(name="generate")(generate)
 app.command(name="synthesize")(synthesize_command)
+app.command(name="train")(train_command)
 app.command(name="demo")(demo_command)
 
 

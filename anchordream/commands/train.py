@@ -1,0 +1,47 @@
+"""`anchordream train MANIFEST`: LoRA fine-tuning of the backbone on the seed demos.
+
+Pairs each seed episode's real camera videos with a robot-only render of the same joint
+trajectory and fine-tunes the backbone (see ``anchordream_cosmos.train``). Checkpoints go
+to ``train.output``; a run that finds checkpoints there continues from the latest one.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ..errors import AnchorDreamError
+
+
+def train_command(
+    manifest: Annotated[Path, typer.Argument(help="Task manifest (YAML) with a train: section.")],
+    restart: Annotated[bool, typer.Option(
+        "--restart", help="Drop the checkpoints in train.output and start over.")] = False,
+) -> None:
+    """Fine-tune the backbone (LoRA) on pairs of real video + robot-only render of the seed demos."""
+    from ..manifest import check_plugins, load_manifest
+
+    m = load_manifest(manifest)
+    if m.train is None:
+        raise AnchorDreamError(f"{manifest} has no train: section; add one (steps, learning_rate, output, ...)")
+    if m.backbone.model is None:
+        raise AnchorDreamError(f"{manifest}: backbone.model is not set; give the local model folder to fine-tune")
+    check_plugins(m)
+    if m.backbone.name != "cosmos":
+        raise AnchorDreamError(f"backbone {m.backbone.name!r} has no trainer; only 'cosmos' can be trained")
+    try:
+        from anchordream_cosmos.train import build_trainer
+    except ImportError as exc:
+        raise AnchorDreamError(f"training needs the cosmos plugin: {exc}; pip install anchordream-cosmos") from None
+
+    trainer = build_trainer(m, restart=restart)
+    start = trainer.step
+    log = trainer.run()
+    out = m.train.output
+    done = f"resumed at step {start}, " if start else ""
+    last = f"{log['loss'][-1]:.4f}" if log["loss"] else "-"
+    typer.echo(f"trained {done}{trainer.step}/{m.train.steps} steps (loss {last}, "
+               f"{log['seconds_per_step']:.2f} s/step) -> adapter {out / 'adapter'} "
+               f"(log {out / 'loss.json'}, curve {out / 'loss.png'})")
