@@ -225,6 +225,8 @@ def merged_obj(path: Path, cache: Path) -> Path:
     MuJoCo's OBJ decoder keeps only the first object (``o``/``g``) of a file, so a visual
     mesh exported in parts (pybullet's Panda link3, link5, link6, hand) would lose most of
     its faces. OBJ indices are global to the file, so dropping the object lines merges them.
+    Texture coordinates go too: the robot is drawn in its material colours, and MuJoCo warns
+    about every merged part whose faces lack them.
     """
     text = path.read_text(errors="replace")
     lines = text.splitlines()
@@ -233,12 +235,26 @@ def merged_obj(path: Path, cache: Path) -> Path:
     digest = hashlib.sha1(text.encode()).hexdigest()[:16]
     out = cache / f"{path.stem}-{digest}.obj"
     if not out.exists():
+        kept = []
+        for line in lines:
+            if line.startswith(("o ", "g ", "usemtl ", "mtllib ", "vt ")):
+                continue
+            if line.startswith("f "):
+                line = "f " + " ".join(_without_texture(v) for v in line.split()[1:])
+            kept.append(line)
         cache.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=cache, prefix=f".{out.name}.", suffix=".tmp")
         with os.fdopen(fd, "w") as f:
-            f.write("\n".join(line for line in lines if not line.startswith(("o ", "g ", "usemtl ", "mtllib "))))
+            f.write("\n".join(kept) + "\n")
         os.replace(tmp, out)
     return out
+
+
+def _without_texture(vertex: str) -> str:
+    """An OBJ face vertex without its texture index: v/vt/vn -> v//vn, v/vt -> v."""
+    v, _, rest = vertex.partition("/")
+    normal = rest.partition("/")[2]
+    return f"{v}//{normal}" if normal else v
 
 
 def write_mjcf(urdf: Path, out: Path, package_dirs: list[Path] = ()) -> Path:
@@ -370,7 +386,7 @@ def write_mjcf(urdf: Path, out: Path, package_dirs: list[Path] = ()) -> Path:
 
 
 #: bumped whenever write_mjcf's output changes, so that cached MJCF files are regenerated
-MJCF_FORMAT = 2
+MJCF_FORMAT = 3
 
 
 @functools.cache
@@ -382,6 +398,18 @@ def _keyword_options(cls: type, method: str) -> tuple[str, ...]:
 
 def _cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "anchordream" / "mjcf"
+
+
+def _meshes_present(mjcf: Path) -> bool:
+    """Whether a cached MJCF exists with every mesh file it names (merged copies can be
+    cleared from the cache on their own)."""
+    if not mjcf.exists():
+        return False
+    try:
+        meshes = ET.parse(mjcf).getroot().iter("mesh")
+        return all(Path(m.get("file", "")).is_file() for m in meshes)
+    except ET.ParseError:
+        return False
 
 
 # -- the embodiment -----------------------------------------------------------------------
@@ -472,7 +500,7 @@ class Embodiment:
             digest = hashlib.sha256(f"{MJCF_FORMAT}|{self.urdf_path}".encode() + self.urdf_path.read_bytes()
                                     + "|".join(map(str, self.package_dirs)).encode()).hexdigest()[:16]
             out = _cache_dir() / f"{self.name}-{digest}.xml"
-            if not out.exists():
+            if not _meshes_present(out):
                 write_mjcf(self.urdf_path, out, self.package_dirs)
             self._mjcf = out
         return self._mjcf

@@ -10,6 +10,10 @@ So :func:`select_gl_backend` runs first, probes what this machine offers with pl
 - ``ANCHORDREAM_GL=egl|osmesa`` (or an explicit ``MUJOCO_GL``) overrides the choice.
 
 When nothing works the error names the Debian package to install.
+
+Mesa's CPU rasteriser (llvmpipe) spreads one context over all cores (``LP_NUM_THREADS``),
+so several rendering processes would fight over them; :func:`limit_render_threads` gives
+each worker its share, before its first context is created.
 """
 
 from __future__ import annotations
@@ -128,3 +132,12 @@ def select_gl_backend() -> str:
     os.environ["PYOPENGL_PLATFORM"] = backend
     _selected = backend
     return backend
+
+
+def limit_render_threads(threads: int) -> None:
+    """Cap llvmpipe's rasteriser threads in this process (a user's ``LP_NUM_THREADS`` wins).
+
+    Mesa reads the variable when a GL context's screen is created, so call this before the
+    first renderer of the process is built.
+    """
+    os.environ.setdefault("LP_NUM_THREADS", str(max(1, int(threads))))

@@ -1,19 +1,31 @@
 """Rendering speed: our renderers beside the raw engine loop on the same scene, and the
 speed-up of rendering trajectories in parallel processes.
 
-    python benchmarks/render.py [--frames 60] [--trajectories 4]
+    python benchmarks/render.py [--frames 60] [--segmentation]
+                                [--parallel-trajectories 4] [--parallel-frames 120]
 
-Raw loops do the same work per view as ours (RGB + depth + segmentation): MuJoCo through
-``mujoco.Renderer`` (one pass each, on our renderer's model so the scene is identical) and
-PyBullet through ``getCameraImage`` with our matrices. Figures are trajectory frames per
-second (each frame renders every camera).
+The raw loops do exactly the engine work ours does per frame and view, and nothing else:
+MuJoCo: pose (arm and fingers), ``mj_kinematics``, ``mjv_updateScene``, the same OpenCV-K
+frustum override, one ``mjr_render`` and ``mjr_readPixels`` of RGB + depth (plus the id
+colour pass with ``--segmentation``), on our renderer's compiled model in a context of its
+own. PyBullet: pose, then ``getCameraImage`` with our view/projection matrices, lighting
+and flags. What is left, our overhead, is our own code: checks, conversions, copies.
+Figures are trajectory frames per second (each frame renders every camera), best of 3.
+
+Parallel: the same jobs ``anchordream render`` runs (render + tiled mp4 + contact sheet,
+one trajectory per job) in fresh pools of spawned worker processes, start-up and renderer
+build included, 1 worker vs 2 workers; each worker gets LP_NUM_THREADS as ``render``
+gives it (all cores for 1 worker, one core each for 2).
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import os
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +33,6 @@ import numpy as np
 import anchordream
 from anchordream.camera import CameraSpec, look_at
 from anchordream.commands.render import RenderJob, render_job
-from anchordream.executors import ProcessExecutor, SerialExecutor
 from anchordream.trajectory import Trajectory
 
 VIEWS = {"panda": [([1.3, 0.6, 0.8], [0, 0, 0.4]), ([1.3, -0.6, 0.8], [0, 0, 0.4]), ([0.3, 0, 1.8], [0.3, 0, 0])],
@@ -38,7 +49,7 @@ def cameras(robot, n: int, width: int, height: int) -> list[CameraSpec]:
     return [CameraSpec.from_fovy(f"cam{i}", width, height, 50, look_at(*VIEWS[robot.name][i])) for i in range(n)]
 
 
-def timed(fn, repeats: int = 2) -> float:
+def best_seconds(fn, repeats: int = 3) -> float:
     fn()  # warm up (buffers, caches)
     best = float("inf")
     for _ in range(repeats):
@@ -48,83 +59,148 @@ def timed(fn, repeats: int = 2) -> float:
     return best
 
 
-def raw_mujoco(renderer, traj, cams):
+def finger_values(robot, traj) -> np.ndarray:
+    return np.array([robot.finger_positions(w) for w in traj.gripper])
+
+
+def raw_mujoco(renderer, traj, cams, segmentation: bool):
     import mujoco
 
-    m, d = renderer.model, renderer.data
-    engines = {}
-    for c in cams:
-        r = mujoco.Renderer(m, c.height, c.width)
-        r.scene.flags[:] = renderer._scene.flags
-        engines[c.name] = r
-    free = mujoco.MjvCamera()
+    from anchordream_mujoco.render import set_gl_camera, view_width
+
+    m, d = renderer.model, mujoco.MjData(renderer.model)
+    width, height = max(view_width(c) for c in cams), max(c.height for c in cams)
+    # the offscreen buffer is sized from the model when the context is made
+    m.vis.global_.offwidth = max(m.vis.global_.offwidth, width)
+    m.vis.global_.offheight = max(m.vis.global_.offheight, height)
+    gl = mujoco.GLContext(m.vis.global_.offwidth, m.vis.global_.offheight)
+    gl.make_current()
+    context = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_100)
+    mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, context)
+    scene = mujoco.MjvScene(m, maxgeom=renderer._scene.maxgeom)
+    scene.flags[:] = renderer._scene.flags
+    option, perturb, free = renderer._option, mujoco.MjvPerturb(), mujoco.MjvCamera()
+    views = [(c, mujoco.MjrRect(0, 0, view_width(c), c.height), np.empty((c.height, view_width(c), 3), np.uint8),
+              np.ones((c.height, view_width(c)), np.float32)) for c in cams]
+    fingers = finger_values(renderer.embodiment, traj)
+    near, far = renderer._near, renderer._far
 
     def loop():
-        for q in traj.joints:
+        gl.make_current()
+        for q, f in zip(traj.joints, fingers):
             d.qpos[renderer._arm_qpos] = q
+            d.qpos[renderer._finger_qpos] = f
             mujoco.mj_kinematics(m, d)
-            for c in cams:
-                r = engines[c.name]
-                # the same viewpoint as a free camera (MuJoCo's own fovy, so not the same K)
-                f = c.pose[:3, 2]
-                free.lookat[:], free.distance = c.pose[:3, 3] + f, 1.0
-                free.azimuth, free.elevation = np.degrees(np.arctan2(f[1], f[0])), np.degrees(np.arcsin(f[2]))
-                r.update_scene(d, free, scene_option=renderer._option)
-                r.render()
-                r.enable_depth_rendering(); r.render(); r.disable_depth_rendering()
-                r.enable_segmentation_rendering(); r.render(); r.disable_segmentation_rendering()
+            mujoco.mjv_updateScene(m, d, option, perturb, free, mujoco.mjtCatBit.mjCAT_ALL, scene)
+            for c, viewport, rgb, depth in views:
+                set_gl_camera(scene, c, c.pose, viewport.width, near, far)
+                mujoco.mjr_render(viewport, scene, context)
+                mujoco.mjr_readPixels(rgb, depth, viewport, context)
+                if segmentation:
+                    scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 1
+                    mujoco.mjr_render(viewport, scene, context)
+                    mujoco.mjr_readPixels(rgb, None, viewport, context)
+                    scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 0
+        if not any((depth < 1).any() for *_, depth in views):
+            raise RuntimeError("the raw MuJoCo loop drew nothing: its GL context is not working")
+
+    def close():
+        context.free()
+        gl.free()
+    loop.close = close
     return loop
 
 
-def raw_pybullet(renderer, traj, cams):
+def raw_pybullet(renderer, traj, cams, segmentation: bool):
     import pybullet
 
-    from anchordream_pybullet.render import projection_matrix, view_matrix
+    from anchordream_pybullet.render import LIGHTING, projection_matrix, view_matrix
 
-    mats = [(view_matrix(c.pose).T.ravel().tolist(), projection_matrix(c).T.ravel().tolist()) for c in cams]
+    views = [(c, view_matrix(c.pose).T.ravel().tolist(), projection_matrix(c).T.ravel().tolist(),
+              (-c.pose[:3, 2]).tolist()) for c in cams]
+    flags = pybullet.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX if segmentation else pybullet.ER_NO_SEGMENTATION_MASK
+    fingers = finger_values(renderer.embodiment, traj)
+    body, client = renderer._robot, renderer._client
 
     def loop():
-        for q in traj.joints:
+        for q, f in zip(traj.joints, fingers):
             for i, v in zip(renderer._arm_index, q):
-                pybullet.resetJointState(renderer._robot, i, float(v), physicsClientId=renderer._client)
-            for c, (view, proj) in zip(cams, mats):
+                pybullet.resetJointState(body, i, float(v), physicsClientId=client)
+            for i, v in zip(renderer._finger_index, f):
+                pybullet.resetJointState(body, i, float(v), physicsClientId=client)
+            for c, view, proj, light in views:
                 pybullet.getCameraImage(c.width, c.height, viewMatrix=view, projectionMatrix=proj,
-                                        renderer=pybullet.ER_TINY_RENDERER, shadow=0,
-                                        flags=pybullet.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
-                                        physicsClientId=renderer._client)
+                                        renderer=pybullet.ER_TINY_RENDERER, flags=flags, **LIGHTING,
+                                        lightDirection=light, physicsClientId=client)
     return loop
+
+
+def engine_table(frames: int, segmentation: bool) -> None:
+    print(f"renderers vs raw engine loops ({frames} frames, segmentation {'on' if segmentation else 'off'}):")
+    print(f"{'robot':6} {'engine':8} {'size':8} {'cams':>4} {'ours f/s':>9} {'raw f/s':>8} {'overhead':>8}")
+    raw = {"mujoco": raw_mujoco, "pybullet": raw_pybullet}
+    for name in ("piper", "panda"):
+        robot = anchordream.embodiment(name)
+        traj = trajectory(robot, frames)
+        for engine in ("mujoco", "pybullet"):
+            r = anchordream.renderer(engine, robot, segmentation=segmentation)
+            for width, height in ((128, 128), (320, 180)):
+                for n in (1, 3):
+                    cams = cameras(robot, n, width, height)
+                    r.render(traj, cams)  # ours sizes its GL buffers before the raw loop makes a context
+                    base_loop = raw[engine](r, traj, cams, segmentation)
+                    # alternate ours and raw so that load from elsewhere hits both alike
+                    ours = base = float("inf")
+                    for _ in range(2):
+                        ours = min(ours, best_seconds(lambda: r.render(traj, cams), repeats=2))
+                        base = min(base, best_seconds(base_loop, repeats=2))
+                    getattr(base_loop, "close", lambda: None)()
+                    print(f"{name:6} {engine:8} {width}x{height:<4} {n:>4} {len(traj) / ours:9.1f} "
+                          f"{len(traj) / base:8.1f} {ours / base - 1:+8.1%}", flush=True)
+            r.close()
+
+
+def pool_seconds(jobs: list[RenderJob], workers: int) -> float:
+    start = time.perf_counter()
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        list(pool.map(render_job, jobs))
+    return time.perf_counter() - start
+
+
+def parallel_table(trajectories: int, frames: int) -> None:
+    from anchordream.commands.render import worker_render_threads
+    from anchordream.executors import ProcessExecutor
+
+    robot = anchordream.embodiment("panda")
+    print(f"\nparallel rendering: {trajectories} Panda trajectories x {frames} frames x 3 cameras 128x128 "
+          f"(+ tiled mp4 + contact sheet), fresh spawned pools, start-up included, on {os.cpu_count()} cores:")
+    for engine in ("mujoco", "pybullet"):
+        seconds = {}
+        for workers in (1, 2):
+            threads = worker_render_threads(ProcessExecutor(workers=workers), trajectories)
+            with tempfile.TemporaryDirectory() as tmp:
+                jobs = [RenderJob(trajectory(robot, frames).replace(id=f"t{i}"), cameras(robot, 3, 128, 128),
+                                  Path(tmp), engine, {}, "panda", render_threads=threads)
+                        for i in range(trajectories)]
+                seconds[workers] = min(pool_seconds(jobs, workers) for _ in range(2))
+        total = trajectories * frames
+        print(f"{engine:8}: 1 worker {seconds[1]:6.2f}s ({total / seconds[1]:5.1f} f/s), "
+              f"2 workers (LP_NUM_THREADS={threads} each) {seconds[2]:6.2f}s ({total / seconds[2]:5.1f} f/s), "
+              f"speed-up {seconds[1] / seconds[2]:.2f}x", flush=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--frames", type=int, default=60)
-    parser.add_argument("--trajectories", type=int, default=4)
+    parser.add_argument("--segmentation", action="store_true", help="also time per-link segmentation")
+    parser.add_argument("--parallel-trajectories", type=int, default=4)
+    parser.add_argument("--parallel-frames", type=int, default=120)
     args = parser.parse_args()
-    print(f"{'robot':6} {'engine':8} {'size':8} {'cams':>4} {'ours f/s':>9} {'raw f/s':>8} {'overhead':>8}")
-    raw = {"mujoco": raw_mujoco, "pybullet": raw_pybullet}
-    for name in ("piper", "panda"):
-        robot = anchordream.embodiment(name)
-        traj = trajectory(robot, args.frames)
-        for engine in ("mujoco", "pybullet"):
-            r = anchordream.renderer(engine, robot)
-            for width, height in ((128, 128), (320, 180)):
-                for n in (1, 3):
-                    cams = cameras(robot, n, width, height)
-                    ours = timed(lambda: r.render(traj, cams))
-                    base = timed(raw[engine](r, traj, cams))
-                    print(f"{name:6} {engine:8} {width}x{height:<4} {n:>4} {len(traj) / ours:9.1f} "
-                          f"{len(traj) / base:8.1f} {ours / base - 1:+8.1%}")
-            r.close()
-    for engine in ("mujoco", "pybullet"):
-        robot = anchordream.embodiment("panda")
-        with tempfile.TemporaryDirectory() as tmp:
-            jobs = [RenderJob(trajectory(robot, args.frames).replace(id=f"t{i}"), cameras(robot, 3, 128, 128),
-                              Path(tmp), engine, {}, "panda") for i in range(args.trajectories)]
-            serial = timed(lambda: SerialExecutor().map(render_job, jobs), repeats=1)
-            pool = ProcessExecutor(workers=2)
-            parallel = timed(lambda: pool.map(render_job, jobs), repeats=1)
-        print(f"parallel {engine}: {args.trajectories} trajectories x {args.frames} frames x 3 cams 128x128 "
-              f"(+mp4): serial {serial:.2f}s, 2 processes {parallel:.2f}s, speed-up {serial / parallel:.2f}x")
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    engine_table(args.frames, args.segmentation)
+    if args.parallel_trajectories:
+        parallel_table(args.parallel_trajectories, args.parallel_frames)
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import textwrap
 
 import numpy as np
@@ -221,3 +222,44 @@ def test_blind_camera_is_a_warning_not_a_crash(tmp_path):
     entry = report["trajectories"][0]
     assert entry["cameras"]["away"]["frames_with_robot"] == 0
     assert entry["cameras"]["front"]["frames_with_robot"] == 2
+
+
+def test_generated_mjcf_keeps_every_part_of_multi_object_meshes(tmp_path):
+    import mujoco
+
+    from anchordream.embodiment import write_mjcf
+
+    robot = anchordream.embodiment("panda")
+    mjcf = write_mjcf(robot.urdf_path, tmp_path / "panda.xml", robot.package_dirs)
+    model = mujoco.MjModel.from_xml_path(str(mjcf))
+    link6 = next(robot.urdf_path.parent.glob("meshes/visual/link6.obj"))
+    lines = link6.read_text().splitlines()
+    assert sum(line.startswith("o ") for line in lines) > 1  # exported in parts
+    faces = sum(line.startswith("f ") for line in lines)
+    # the first visual mesh of panda_link6 is that file: MuJoCo must see all its faces
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "panda_link6")
+    geom = next(g for g in range(model.ngeom) if model.geom_bodyid[g] == body and model.geom_group[g] == 1)
+    assert model.mesh_facenum[model.geom_dataid[geom]] == faces
+    assert (tmp_path / "obj").is_dir()  # merged copies live beside the MJCF
+
+
+def test_render_workers_share_the_cores():
+    from anchordream.commands.render import worker_render_threads
+    from anchordream.executors import ProcessExecutor, SerialExecutor
+
+    cores = os.cpu_count()
+    assert worker_render_threads(SerialExecutor(), 8) is None  # one process: Mesa's default
+    assert worker_render_threads(ProcessExecutor(workers=2), 1) is None  # one job runs in-process
+    assert worker_render_threads(ProcessExecutor(workers=2), 8) == max(1, cores // 2)
+    assert worker_render_threads(ProcessExecutor(workers=4 * cores), 8 * cores) == 1
+
+
+def test_a_users_llvmpipe_threads_win(monkeypatch):
+    from anchordream.gl import limit_render_threads
+
+    monkeypatch.setenv("LP_NUM_THREADS", "3")
+    limit_render_threads(1)
+    assert os.environ["LP_NUM_THREADS"] == "3"
+    monkeypatch.delenv("LP_NUM_THREADS")
+    limit_render_threads(1)
+    assert os.environ["LP_NUM_THREADS"] == "1"

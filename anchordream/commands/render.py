@@ -6,7 +6,8 @@ when that folder does not exist, from the seed dataset through the manifest's
 tiled) and ``<id>.png`` (a contact sheet); ``render_report.json`` lists every file, the
 robot's image coverage per camera, and a warning for each camera that never sees the
 robot. Trajectories are rendered in parallel through the manifest's executor; each worker
-process builds the renderer once.
+process builds the renderer once and, on a CPU, renders with its share of the cores
+(Mesa's llvmpipe would otherwise run every worker on all of them).
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ class RenderJob:
     embodiment: str = ""
     embodiment_params: dict[str, Any] = field(default_factory=dict)
     quality: str = "high"
+    #: llvmpipe rasteriser threads for the worker (None: Mesa's default, all cores)
+    render_threads: int | None = None
 
 
 _renderers: dict[str, Any] = {}
@@ -58,6 +61,10 @@ def render_job(job: RenderJob) -> dict[str, Any]:
     """Render one trajectory to mp4 + contact sheet; returns its report entry."""
     from ..video import contact_sheet, write_video
 
+    if job.render_threads is not None:
+        from ..gl import limit_render_threads
+
+        limit_render_threads(job.render_threads)
     result = _renderer_for(job).render(job.trajectory, job.cameras)
     frames = result.tiled()
     traj = job.trajectory
@@ -71,6 +78,14 @@ def render_job(job: RenderJob) -> dict[str, Any]:
                 for name in result.blind_cameras()]
     return {"id": traj.id, "frames": len(traj), "fps": traj.fps, "video": video.name,
             "contact_sheet": sheet.name, "cameras": cameras, "warnings": warnings}
+
+
+def worker_render_threads(executor, jobs: int) -> int | None:
+    """Rasteriser threads per worker: the cores shared out among the processes that run."""
+    processes = min(getattr(executor, "workers", 1) or 1, jobs)
+    if processes <= 1:
+        return None
+    return max(1, (os.cpu_count() or 1) // processes)
 
 
 def trajectories_for(manifest) -> tuple[list[Trajectory], str]:
@@ -106,13 +121,14 @@ def render_manifest(manifest) -> dict[str, Any]:
     trajectories, source = trajectories_for(manifest)
     out_dir = manifest.output.path / "renders"
     out_dir.mkdir(parents=True, exist_ok=True)
-    jobs = [RenderJob(t, cameras, out_dir, manifest.render.renderer, dict(manifest.render.params),
-                      manifest.embodiment.name, dict(manifest.embodiment.params))
-            for t in trajectories]
     params = dict(manifest.execution.params)
     if manifest.execution.workers is not None:
         params.setdefault("workers", manifest.execution.workers)
     executor = anchordream.executor(manifest.execution.executor, **params)
+    jobs = [RenderJob(t, cameras, out_dir, manifest.render.renderer, dict(manifest.render.params),
+                      manifest.embodiment.name, dict(manifest.embodiment.params),
+                      render_threads=worker_render_threads(executor, len(trajectories)))
+            for t in trajectories]
     entries = executor.map(render_job, jobs, description="rendering")
     report = {
         "renderer": manifest.render.renderer, "embodiment": manifest.embodiment.name,

@@ -37,6 +37,31 @@ VISIBLE_GROUPS = (0, 1, 2)
 HIDDEN_GROUP = 5
 
 
+def set_gl_camera(scene: mujoco.MjvScene, camera: CameraSpec, T_base_camera: np.ndarray,
+                  drawn_width: int, near: float, far: float) -> None:
+    """Overwrite the scene's GL camera with an OpenCV camera's pose and K (see the module doc);
+    call after ``mjv_updateScene``, which resets it."""
+    f, T = camera.fy, T_base_camera
+    cx = camera.cx * drawn_width / camera.width
+    for gl_camera in scene.camera:  # both eyes; mono rendering averages them
+        gl_camera.pos[:] = T[:3, 3]
+        gl_camera.forward[:] = T[:3, 2]
+        gl_camera.up[:] = -T[:3, 1]
+        # pixel centres at integer coordinates: the image spans [-0.5, W - 0.5]
+        gl_camera.frustum_center = near * ((drawn_width - 1) / 2 - cx) / f
+        gl_camera.frustum_width = near * drawn_width / (2 * f)
+        gl_camera.frustum_top = near * (camera.cy + 0.5) / f
+        gl_camera.frustum_bottom = -near * (camera.height - 0.5 - camera.cy) / f
+        gl_camera.frustum_near = near
+        gl_camera.frustum_far = far
+        gl_camera.orthographic = 0
+
+
+def view_width(camera: CameraSpec) -> int:
+    """Columns drawn for ``camera``: MuJoCo's frustum assumes square pixels (fx = fy)."""
+    return max(1, round(camera.width * camera.fy / camera.fx))
+
+
 def load_model(path: Path) -> mujoco.MjModel:
     with warnings.catch_warnings():
         # texture coordinates are never used: the robot is drawn in its material colours
@@ -109,7 +134,7 @@ class MujocoRenderer(Renderer):
 
     # -- GL ------------------------------------------------------------------------------
     def _prepare(self, cameras: list[CameraSpec]) -> None:
-        width = max(self._view_width(c) for c in cameras)
+        width = max(view_width(c) for c in cameras)
         height = max(c.height for c in cameras)
         if width <= self._buffer_size[0] and height <= self._buffer_size[1]:
             # another renderer in this process may have made its own context current
@@ -129,10 +154,6 @@ class MujocoRenderer(Renderer):
         self._context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
         self._buffer_size = (self.model.vis.global_.offwidth, self.model.vis.global_.offheight)
-
-    @staticmethod
-    def _view_width(camera: CameraSpec) -> int:
-        return max(1, round(camera.width * camera.fy / camera.fx))
 
     def _free_gl(self) -> None:
         if self._context is not None:
@@ -160,31 +181,14 @@ class MujocoRenderer(Renderer):
         T[:3, 3] = self.data.xpos[body]
         return T
 
-    def _set_camera(self, camera: CameraSpec, T: np.ndarray, view_width: int) -> None:
-        f = camera.fy
-        cx = camera.cx * view_width / camera.width
-        n = self._near
-        for gl_camera in self._scene.camera:  # both eyes; mono rendering averages them
-            gl_camera.pos[:] = T[:3, 3]
-            gl_camera.forward[:] = T[:3, 2]
-            gl_camera.up[:] = -T[:3, 1]
-            # pixel centres at integer coordinates: the image spans [-0.5, W - 0.5]
-            gl_camera.frustum_center = n * ((view_width - 1) / 2 - cx) / f
-            gl_camera.frustum_width = n * view_width / (2 * f)
-            gl_camera.frustum_top = n * (camera.cy + 0.5) / f
-            gl_camera.frustum_bottom = -n * (camera.height - 0.5 - camera.cy) / f
-            gl_camera.frustum_near = n
-            gl_camera.frustum_far = self._far
-            gl_camera.orthographic = 0
-
-    def _columns(self, camera: CameraSpec, view_width: int) -> np.ndarray | None:
+    def _columns(self, camera: CameraSpec, drawn_width: int) -> np.ndarray | None:
         """Source column of each output column when the view is drawn wider (fx != fy)."""
-        if view_width == camera.width:
+        if drawn_width == camera.width:
             return None
-        key = (camera.width, view_width)
+        key = (camera.width, drawn_width)
         if key not in self._column_maps:
-            u = np.round((np.arange(camera.width) + 0.5) * view_width / camera.width - 0.5)
-            self._column_maps[key] = np.clip(u, 0, view_width - 1).astype(int)
+            u = np.round((np.arange(camera.width) + 0.5) * drawn_width / camera.width - 0.5)
+            self._column_maps[key] = np.clip(u, 0, drawn_width - 1).astype(int)
         return self._column_maps[key]
 
     def _update_scene(self) -> None:
@@ -205,8 +209,8 @@ class MujocoRenderer(Renderer):
         scene, ctx = self._scene, self._context
         if self._scene_stale:
             self._update_scene()
-        width, height = self._view_width(camera), camera.height
-        self._set_camera(camera, T_base_camera, width)
+        width, height = view_width(camera), camera.height
+        set_gl_camera(scene, camera, T_base_camera, width, self._near, self._far)
         viewport = mujoco.MjrRect(0, 0, width, height)
         key = (width, height)
         if key not in self._buffers:
@@ -221,9 +225,12 @@ class MujocoRenderer(Renderer):
             src_rgb, src_depth = src_rgb[:, columns], src_depth[:, columns]
         rgb[:] = src_rgb
         near, far = self._near, self._far
-        # the depth buffer is cleared to 1 and only the robot is drawn: < 1 is the robot
-        np.divide(near * far, far - src_depth * (far - near), out=depth)
-        depth[src_depth >= 1.0] = 0
+        # metres = near * far / (far - z * (far - near)), in place (no temporaries); the
+        # depth buffer is cleared to 1 and only the robot is drawn: < 1 is the robot
+        np.multiply(src_depth, near - far, out=depth)
+        np.add(depth, far, out=depth)
+        np.divide(near * far, depth, out=depth)
+        np.copyto(depth, 0, where=src_depth >= 1.0)
         if segmentation is not None:
             scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 1
             scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 1

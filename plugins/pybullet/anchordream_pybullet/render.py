@@ -138,12 +138,14 @@ class PybulletRenderer(Renderer):
             projectionMatrix=self._projection(camera),
             renderer=pybullet.ER_TINY_RENDERER, flags=flags,
             **LIGHTING, lightDirection=(-T_base_camera[:3, 2]).tolist(), physicsClientId=self._client)
-        z = image_array(zbuffer, "f").reshape(H, W)
-        background = z >= 1.0
-        rgb[:] = image_array(color, "B").reshape(H, W, 4)[..., :3]
-        rgb[background] = 0
-        np.divide(NEAR * FAR, FAR - (FAR - NEAR) * z, out=depth)
-        depth[background] = 0
+        z = image_array(zbuffer, "d")
+        robot = np.flatnonzero(z < 1.0)
+        # TinyRenderer's background is white: start black and copy only the robot's pixels
+        # (it covers a small part of the image, so this beats masking the background)
+        rgb[:] = 0
+        rgb.reshape(-1, 3)[robot] = image_array(color, "B").reshape(-1, 4)[robot, :3]
+        depth[:] = 0
+        depth.reshape(-1)[robot] = NEAR * FAR / (FAR - (FAR - NEAR) * z[robot])
         if segmentation is not None:
             labels = image_array(seg, "i").reshape(H, W)
             # label = object id + (link index + 1) << 24; the robot is object 0, background -1
