@@ -61,6 +61,21 @@ def adapter_weights(folder):
     return {**load_file(str(folder / "lora.safetensors")), **load_file(str(folder / "modules.safetensors"))}
 
 
+def test_reader_videos_match_lerobots_own_decoding(task):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from anchordream_lerobot.reader import LeRobotReader
+
+    reader = LeRobotReader(cameras={"top": "observation.images.top"})
+    lengths = [len(t) for t in reader.read(task / "seed")]
+    videos = reader.read_videos(task / "seed", [1])
+    assert len(videos) == 1 and videos[0]["top"].shape == (lengths[1], 32, 32, 3)
+    ds = LeRobotDataset("local/seed", root=task / "seed", video_backend="pyav")
+    for frame in (0, 7, lengths[1] - 1):
+        theirs = ds[lengths[0] + frame]["observation.images.top"].numpy().transpose(1, 2, 0)
+        assert np.array_equal(np.rint(theirs * 255).astype(np.uint8), videos[0]["top"][frame])
+
+
 def test_training_data_pairs_real_views_with_renders_at_their_size(task):
     from anchordream.manifest import load_manifest
     from anchordream_cosmos.train import build_trainer
