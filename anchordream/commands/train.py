@@ -40,8 +40,11 @@ def train_command(
     start = trainer.step
     log = trainer.run()
     out = m.train.output
-    done = f"resumed at step {start}, " if start else ""
-    last = f"{log['loss'][-1]:.4f}" if log["loss"] else "-"
-    typer.echo(f"trained {done}{trainer.step}/{m.train.steps} steps (loss {last}, "
-               f"{log['seconds_per_step']:.2f} s/step) -> adapter {out / 'adapter'} "
+    if start >= m.train.steps:
+        typer.echo(f"already trained: {out} holds step {start} of {m.train.steps}; raise train.steps to "
+                   "train further or pass --restart")
+        return
+    resumed = f" (resumed at step {start})" if start else ""
+    typer.echo(f"trained {trainer.step}/{m.train.steps} steps{resumed}, loss {log['loss'][-1]:.4f}, "
+               f"{log['seconds_per_step']:.2f} s/step -> adapter {out / 'adapter'} "
                f"(log {out / 'loss.json'}, curve {out / 'loss.png'})")
