@@ -70,6 +70,17 @@ def anchordream_register_backbones(register):
 
 
 @hookspec
+def anchordream_register_trainers(register):
+    """Register trainers that fine-tune a backbone, under the backbone's name.
+
+    Called when ``anchordream train`` first looks one up. ``factory(manifest, restart=False)``
+    must return an object with ``step`` (the step it starts from) and ``run()`` (train to
+    ``train.steps``, checkpointing into ``train.output``; returns a log with ``loss``). Its
+    ``params`` model validates the manifest's ``train.params``.
+    """
+
+
+@hookspec
 def anchordream_register_dataset_readers(register):
     """Register readers of seed demonstrations (LeRobot, robomimic HDF5, ...).
 
@@ -102,6 +113,7 @@ KINDS = {
     "renderer": "anchordream_register_renderers",
     "operator": "anchordream_register_operators",
     "backbone": "anchordream_register_backbones",
+    "trainer": "anchordream_register_trainers",
     "dataset_reader": "anchordream_register_dataset_readers",
     "dataset_writer": "anchordream_register_dataset_writers",
     "executor": "anchordream_register_executors",

@@ -231,6 +231,8 @@ class Manifest(Strict):
             ("dataset_writer", self.output.writer, ("output",), self.output.params),
             ("executor", self.execution.executor, ("execution",), self.executor_params()),
         ]
+        if self.train is not None:
+            refs.append(("trainer", self.backbone.name, ("train",), self.train.params))
         for i, op in enumerate(self.expand.operators):
             refs.append(("operator", op.name, ("expand", "operators", i), op.params))
         return refs
@@ -393,7 +395,8 @@ def check_plugins(manifest: Manifest, manager=None) -> None:
     file = str(manifest.source or "<manifest>")
     lines = manifest._lines
     for kind, name, path, params in manifest.plugin_refs():
-        name_path = (*path, _NAME_FIELD.get(kind, "name"))
+        # a trainer is looked up by the backbone's name
+        name_path = ("backbone", "name") if kind == "trainer" else (*path, _NAME_FIELD.get(kind, "name"))
         try:
             component = manager.get(kind, name)
         except PluginError as exc:

@@ -28,15 +28,10 @@ def train_command(
         raise AnchorDreamError(f"{manifest} has no train: section; add one (steps, learning_rate, output, ...)")
     if m.backbone.model is None:
         raise AnchorDreamError(f"{manifest}: backbone.model is not set; give the local model folder to fine-tune")
-    check_plugins(m)
-    if m.backbone.name != "cosmos":
-        raise AnchorDreamError(f"backbone {m.backbone.name!r} has no trainer; only 'cosmos' can be trained")
-    try:
-        from anchordream_cosmos.train import build_trainer
-    except ImportError as exc:
-        raise AnchorDreamError(f"training needs the cosmos plugin: {exc}; pip install anchordream-cosmos") from None
+    check_plugins(m)  # includes the trainer registered under the backbone's name, and train.params
+    from ..plugins import get_manager
 
-    trainer = build_trainer(m, restart=restart)
+    trainer = get_manager().get("trainer", m.backbone.name).load()(m, restart=restart)
     start = trainer.step
     log = trainer.run()
     out = m.train.output

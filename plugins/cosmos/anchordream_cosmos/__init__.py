@@ -7,6 +7,7 @@ diffusers are imported when the backbone is first built.
 from anchordream import hookimpl
 
 from .params import CosmosParams
+from .train_params import TrainParams
 
 REQUIRES = {"torch": "torch", "torchvision": "torchvision", "diffusers": "diffusers",
             "transformers": "transformers", "peft": "peft", "accelerate": "accelerate"}
@@ -17,3 +18,9 @@ def anchordream_register_backbones(register):
     register("cosmos", "anchordream_cosmos.backbone:CosmosBackbone", params=CosmosParams,
              requires=REQUIRES,
              description="Cosmos-Predict2 Video2World anchored on robot renders and trajectories")
+
+
+@hookimpl
+def anchordream_register_trainers(register):
+    register("cosmos", "anchordream_cosmos.train:build_trainer", params=TrainParams, requires=REQUIRES,
+             description="LoRA + patch embedding + trajectory embedder on real video / render pairs")
