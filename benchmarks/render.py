@@ -1,7 +1,7 @@
 """Rendering speed: our renderers beside the raw engine loop on the same scene, and the
 speed-up of rendering trajectories in parallel processes.
 
-    python benchmarks/render.py [--frames 60] [--segmentation]
+    python benchmarks/render.py [--frames 60] [--segmentation] [--engines mujoco,pybullet]
                                 [--parallel-trajectories 4] [--parallel-frames 120]
 
 The raw loops do exactly the engine work ours does per frame and view, and nothing else:
@@ -135,14 +135,19 @@ def raw_pybullet(renderer, traj, cams, segmentation: bool):
     return loop
 
 
-def engine_table(frames: int, segmentation: bool) -> None:
+def engine_table(frames: int, segmentation: bool, engines: list[str]) -> None:
     print(f"renderers vs raw engine loops ({frames} frames, segmentation {'on' if segmentation else 'off'}):")
+    if "pybullet" in engines:
+        import pybullet
+
+        print(f"pybullet {'with' if pybullet.isNumpyEnabled() else 'without'} numpy (images come back as "
+              f"{'arrays' if pybullet.isNumpyEnabled() else 'tuples, converted by us'})")
     print(f"{'robot':6} {'engine':8} {'size':8} {'cams':>4} {'ours f/s':>9} {'raw f/s':>8} {'overhead':>8}")
     raw = {"mujoco": raw_mujoco, "pybullet": raw_pybullet}
     for name in ("piper", "panda"):
         robot = anchordream.embodiment(name)
         traj = trajectory(robot, frames)
-        for engine in ("mujoco", "pybullet"):
+        for engine in engines:
             r = anchordream.renderer(engine, robot, segmentation=segmentation)
             for width, height in ((128, 128), (320, 180)):
                 for n in (1, 3):
@@ -167,14 +172,14 @@ def pool_seconds(jobs: list[RenderJob], workers: int) -> float:
     return time.perf_counter() - start
 
 
-def parallel_table(trajectories: int, frames: int) -> None:
+def parallel_table(trajectories: int, frames: int, engines: list[str]) -> None:
     from anchordream.commands.render import worker_render_threads
     from anchordream.executors import ProcessExecutor
 
     robot = anchordream.embodiment("panda")
     print(f"\nparallel rendering: {trajectories} Panda trajectories x {frames} frames x 3 cameras 128x128 "
           f"(+ tiled mp4 + contact sheet), fresh spawned pools, start-up included, on {os.cpu_count()} cores:")
-    for engine in ("mujoco", "pybullet"):
+    for engine in engines:
         seconds = {}
         for workers in (1, 2):
             threads = worker_render_threads(ProcessExecutor(workers=workers), trajectories)
@@ -195,11 +200,13 @@ def main() -> None:
     parser.add_argument("--segmentation", action="store_true", help="also time per-link segmentation")
     parser.add_argument("--parallel-trajectories", type=int, default=4)
     parser.add_argument("--parallel-frames", type=int, default=120)
+    parser.add_argument("--engines", default="mujoco,pybullet", help="comma-separated renderers")
     args = parser.parse_args()
+    engines = args.engines.split(",")
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    engine_table(args.frames, args.segmentation)
+    engine_table(args.frames, args.segmentation, engines)
     if args.parallel_trajectories:
-        parallel_table(args.parallel_trajectories, args.parallel_frames)
+        parallel_table(args.parallel_trajectories, args.parallel_frames, engines)
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

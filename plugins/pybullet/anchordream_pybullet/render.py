@@ -9,9 +9,12 @@ depth buffer, linearised to metres along the optical axis; the depth buffer is c
 and only the robot is drawn, so the robot mask is where it is below 1. Per-link labels come
 from PyBullet's object-and-link segmentation when asked for (off by default).
 
-A PyBullet built without numpy (``pybullet.isNumpyEnabled()`` false, as a source build is)
-returns the images as tuples of Python numbers; converting those is most of our cost, so
-it goes through ``bytes``/``array`` (C loops) rather than ``np.asarray``.
+A PyBullet built without numpy (``pybullet.isNumpyEnabled()`` false, as pip's isolated
+source build is) returns the images as tuples of Python numbers; converting those is most
+of our cost, so it goes through ``bytes``/``array`` (C loops) rather than ``np.asarray``.
+Built with numpy it returns arrays, and renders 2-3x faster for a small robot:
+``pip install --no-build-isolation --no-binary pybullet --no-cache-dir --force-reinstall
+--no-deps pybullet`` (numpy installed first).
 """
 
 from __future__ import annotations
