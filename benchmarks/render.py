@@ -10,7 +10,8 @@ frustum override, one ``mjr_render`` and ``mjr_readPixels`` of RGB + depth (plus
 colour pass with ``--segmentation``), on our renderer's compiled model in a context of its
 own. PyBullet: pose, then ``getCameraImage`` with our view/projection matrices, lighting
 and flags. What is left, our overhead, is our own code: checks, conversions, copies.
-Figures are trajectory frames per second (each frame renders every camera), best of 3.
+Figures are trajectory frames per second (each frame renders every camera), best of 5,
+ours and raw in turns.
 
 Parallel: the same jobs ``anchordream render`` runs (render + tiled mp4 + contact sheet,
 one trajectory per job) in fresh pools of spawned worker processes, start-up and renderer
@@ -49,13 +50,16 @@ def cameras(robot, n: int, width: int, height: int) -> list[CameraSpec]:
     return [CameraSpec.from_fovy(f"cam{i}", width, height, 50, look_at(*VIEWS[robot.name][i])) for i in range(n)]
 
 
-def best_seconds(fn, repeats: int = 3) -> float:
-    fn()  # warm up (buffers, caches)
-    best = float("inf")
+def best_seconds(fns, repeats: int = 5) -> list[float]:
+    """Best time of each of ``fns``, run in turns so that load from elsewhere hits all alike."""
+    for fn in fns:
+        fn()  # warm up (buffers, caches)
+    best = [float("inf")] * len(fns)
     for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
+        for i, fn in enumerate(fns):
+            start = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - start)
     return best
 
 
@@ -154,11 +158,7 @@ def engine_table(frames: int, segmentation: bool, engines: list[str]) -> None:
                     cams = cameras(robot, n, width, height)
                     r.render(traj, cams)  # ours sizes its GL buffers before the raw loop makes a context
                     base_loop = raw[engine](r, traj, cams, segmentation)
-                    # alternate ours and raw so that load from elsewhere hits both alike
-                    ours = base = float("inf")
-                    for _ in range(2):
-                        ours = min(ours, best_seconds(lambda: r.render(traj, cams), repeats=2))
-                        base = min(base, best_seconds(base_loop, repeats=2))
+                    ours, base = best_seconds([lambda: r.render(traj, cams), base_loop])
                     getattr(base_loop, "close", lambda: None)()
                     print(f"{name:6} {engine:8} {width}x{height:<4} {n:>4} {len(traj) / ours:9.1f} "
                           f"{len(traj) / base:8.1f} {ours / base - 1:+8.1%}", flush=True)

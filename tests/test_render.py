@@ -54,6 +54,26 @@ def test_engines_agree_on_the_robot_mask(scene):
     assert masks["mujoco"].mean() > 0.02  # the robot is really in view
 
 
+def test_engines_agree_for_non_square_pixels_and_an_off_centre_principal_point(scene):
+    robot, renderers = scene
+    cam = front_camera(robot)
+    K = cam.K.copy()
+    K[0, 0] *= 1.3  # fx != fy: MuJoCo draws a wider view and resamples its columns
+    K[0, 2] += 9.0
+    K[1, 2] -= 6.0
+    cam = CameraSpec("front", cam.width, cam.height, K, cam.pose)
+    views = {name: r.render(sweep(robot, 2), [cam])["front"] for name, r in renderers.items()}
+    for t in range(2):
+        assert iou(views["mujoco"].mask[t], views["pybullet"].mask[t]) >= 0.9
+    for view in views.values():
+        # depth is set exactly where the robot is, and is metres in front of the camera
+        np.testing.assert_array_equal(view.depth > 0, view.mask)
+        uv, depth = cam.project(robot.fk(sweep(robot, 2).joints[0], "flange")[:3, 3])
+        u, v = np.round(uv[0]).astype(int)
+        near_flange = view.depth[0, v - 1:v + 2, u - 1:u + 2]
+        assert np.abs(near_flange[near_flange > 0] - depth[0]).min() < 0.05
+
+
 def test_render_outputs_and_determinism(scene):
     robot, renderers = scene
     traj, cam = sweep(robot, 2), front_camera(robot, 64, 48)

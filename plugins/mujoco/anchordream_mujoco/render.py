@@ -117,7 +117,7 @@ class MujocoRenderer(Renderer):
         self._context = None
         self._buffer_size = (0, 0)
         self._scene_stale = True
-        self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._column_maps: dict[tuple[int, int], np.ndarray] = {}
         self._segid_link = np.zeros(0, np.int16)
 
@@ -214,23 +214,25 @@ class MujocoRenderer(Renderer):
         viewport = mujoco.MjrRect(0, 0, width, height)
         key = (width, height)
         if key not in self._buffers:
-            self._buffers[key] = (np.empty((height, width, 3), np.uint8), np.empty((height, width), np.float32))
-        rgb_buf, depth_buf = self._buffers[key]
+            self._buffers[key] = (np.empty((height, width, 3), np.uint8), np.empty((height, width), np.float32),
+                                  np.empty((height, width), bool))
+        rgb_buf, depth_buf, robot_buf = self._buffers[key]
         mujoco.mjr_render(viewport, scene, ctx)
         mujoco.mjr_readPixels(rgb_buf, depth_buf, viewport, ctx)
+        near, far = self._near, self._far
+        # the depth buffer is cleared to 1 and only the robot is drawn: < 1 is the robot
+        np.less(depth_buf, 1.0, out=robot_buf)
+        # metres = near * far / (far - z * (far - near)), in place in the contiguous buffer
+        np.multiply(depth_buf, near - far, out=depth_buf)
+        np.add(depth_buf, far, out=depth_buf)
+        np.divide(near * far, depth_buf, out=depth_buf)
         columns = self._columns(camera, width)
         # GL rows run bottom-up
-        src_rgb, src_depth = rgb_buf[::-1], depth_buf[::-1]
+        src_rgb, src_depth, src_robot = rgb_buf[::-1], depth_buf[::-1], robot_buf[::-1]
         if columns is not None:
-            src_rgb, src_depth = src_rgb[:, columns], src_depth[:, columns]
+            src_rgb, src_depth, src_robot = src_rgb[:, columns], src_depth[:, columns], src_robot[:, columns]
         rgb[:] = src_rgb
-        near, far = self._near, self._far
-        # metres = near * far / (far - z * (far - near)), in place (no temporaries); the
-        # depth buffer is cleared to 1 and only the robot is drawn: < 1 is the robot
-        np.multiply(src_depth, near - far, out=depth)
-        np.add(depth, far, out=depth)
-        np.divide(near * far, depth, out=depth)
-        np.copyto(depth, 0, where=src_depth >= 1.0)
+        np.multiply(src_depth, src_robot, out=depth)  # flip, resample and zero the background at once
         if segmentation is not None:
             scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 1
             scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 1
