@@ -12,7 +12,7 @@ from PyBullet's object-and-link segmentation when asked for (off by default).
 A PyBullet built without numpy (``pybullet.isNumpyEnabled()`` false, as pip's isolated
 source build is) returns the images as tuples of Python numbers; converting those is most
 of our cost, so it goes through ``bytes``/``array`` (C loops) rather than ``np.asarray``.
-Built with numpy it returns arrays, and renders 2-3x faster for a small robot:
+Built with numpy it returns arrays (measured here: PiPER 2.3-3.8x, Panda 1.1-1.5x faster):
 ``pip install --no-build-isolation --no-binary pybullet --no-cache-dir --force-reinstall
 --no-deps pybullet`` (numpy installed first).
 """
