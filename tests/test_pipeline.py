@@ -81,6 +81,7 @@ def test_pipeline_writes_a_lerobot_dataset_with_provenance(task):
 
 
 def test_rerun_skips_up_to_date_stages_and_resumes_videos(task):
+    Pipeline.from_manifest(task).run()  # a no-op if the first test ran
     pipeline = Pipeline.from_manifest(task)
     assert set(pipeline.run().values()) == {"skipped (up to date)"}
 

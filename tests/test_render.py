@@ -283,3 +283,19 @@ def test_a_users_llvmpipe_threads_win(monkeypatch):
     monkeypatch.delenv("LP_NUM_THREADS")
     limit_render_threads(1)
     assert os.environ["LP_NUM_THREADS"] == "1"
+
+
+def test_two_mujoco_renderers_in_one_process_keep_their_own_gl_objects():
+    # a renderer that grows its offscreen buffer frees its old GL objects; that must never
+    # delete those of another renderer whose context happened to be current
+    piper, panda = anchordream.embodiment("piper"), anchordream.embodiment("panda")
+    tiny = CameraSpec.from_fovy("front", 16, 16, 50, look_at(*VIEW["piper"]))
+    small = front_camera(panda, 48, 32)
+    big = front_camera(piper, 96, 64)
+    a = anchordream.renderer("mujoco", piper)
+    a.render(sweep(piper, 2), [tiny])
+    b = anchordream.renderer("mujoco", panda)
+    before = b.render(sweep(panda, 2), [small])["front"].mask
+    a.render(sweep(piper, 2), [big])  # a reallocates while b's context is current
+    after = b.render(sweep(panda, 2), [small])["front"].mask
+    assert before.any() and np.array_equal(before, after)

@@ -157,6 +157,9 @@ class MujocoRenderer(Renderer):
 
     def _free_gl(self) -> None:
         if self._context is not None:
+            # MjrContext.free deletes GL objects by id in whatever context is current: make it
+            # ours, or another renderer's framebuffer and meshes would be deleted instead
+            self._gl.make_current()
             self._context.free()
             self._context = None
         if self._gl is not None:
