@@ -105,10 +105,10 @@ def _sketch(size: int, scene: dict, cube_xy: np.ndarray, tcp_xy: np.ndarray, ope
 def make_seed_data(root: str | Path, episodes: int = 5, seed: int = 0, fps: int = 15,
                    image_size: int | None = None, task: str = TASK, overwrite: bool = True) -> Path:
     """Write ``episodes`` scripted demos to the LeRobot v3 dataset at ``root``; return it."""
-    from anchordream_lerobot.writer import quiet_video_encoder
+    from anchordream_lerobot.writer import quiet_lerobot
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    quiet_video_encoder()
+    quiet_lerobot()
     root = Path(root)
     if image_size is not None and image_size < 32:
         raise AnchorDreamError(f"image_size {image_size} is too small for lerobot's video encoder; use 32 or more")

@@ -27,10 +27,14 @@ from .features import WriterParams
 MIN_VIDEO_SIZE = 32
 
 
-def quiet_video_encoder() -> None:
-    """LeRobot encodes with SVT-AV1, which prints its whole configuration per video at its
-    default log level; keep errors only, unless the user chose a level."""
+def quiet_lerobot() -> None:
+    """Keep LeRobot's writing to our own progress bars: SVT-AV1 prints its whole
+    configuration per video at its default log level (errors only, unless the user chose a
+    level), and Hugging Face datasets prints a progress bar per saved episode."""
     os.environ.setdefault("SVT_LOG", "1")
+    from datasets.utils.logging import disable_progress_bar
+
+    disable_progress_bar()
 
 
 def _features(first: Mapping[str, Any], use_videos: bool) -> dict:
@@ -83,7 +87,7 @@ class LeRobotWriter:
     def write(self, path: str | Path, episodes: Iterable[Mapping[str, Any]], fps: float) -> Path:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-        quiet_video_encoder()
+        quiet_lerobot()
         path = Path(path)
         if path.exists() and not self.params.overwrite:
             raise AnchorDreamError(f"output dataset {path} already exists; remove it or set "
