@@ -121,10 +121,7 @@ def render_manifest(manifest) -> dict[str, Any]:
     trajectories, source = trajectories_for(manifest)
     out_dir = manifest.output.path / "renders"
     out_dir.mkdir(parents=True, exist_ok=True)
-    params = dict(manifest.execution.params)
-    if manifest.execution.workers is not None:
-        params.setdefault("workers", manifest.execution.workers)
-    executor = anchordream.executor(manifest.execution.executor, **params)
+    executor = anchordream.executor(manifest.execution.executor, **manifest.executor_params())
     jobs = [RenderJob(t, cameras, out_dir, manifest.render.renderer, dict(manifest.render.params),
                       manifest.embodiment.name, dict(manifest.embodiment.params),
                       render_threads=worker_render_threads(executor, len(trajectories)))
