@@ -217,3 +217,26 @@ def test_seed_dataset_without_the_mapped_features_lists_what_it_has(tmp_path, se
     assert cli_main(["expand", str(path)]) == 2
     err = capsys.readouterr().err
     assert "no feature 'observation.joints'" in err and "observation.state" in err and "action" in err
+
+
+def test_key_states_given_in_the_manifest_replace_the_gripper_events(piper):
+    from anchordream.demo.seed_demos import scripted_demo
+
+    joints, gripper, _ = scripted_demo(piper, np.random.default_rng(5), 10.0)
+    seeds = [Trajectory(joints, gripper, fps=10, embodiment="piper", id=f"episode_{i:06d}") for i in range(2)]
+    op = anchordream.operator("segment", key_states=[
+        {"seed": "episode_000000", "frame": 20, "name": "grasp", "object": "mug"},
+        {"seed": "episode_000000", "frame": 50, "name": "release", "object": "shelf"}])
+    given, detected = op(seeds, ExpandContext(rng=np.random.default_rng(0), embodiment=piper))
+    assert [(k.frame, k.name, k.object) for k in given.key_states] == [(20, "grasp", "mug"), (50, "release", "shelf")]
+    objects = {s.object: s for s in given.segments if s.kind == "object"}
+    assert set(objects) == {"mug", "shelf"}
+    assert objects["mug"].start <= 20 < objects["mug"].end and objects["shelf"].start <= 50 < objects["shelf"].end
+    # the key state's object frame comes from the TCP at that frame
+    tcp = tcp_path(piper, joints)
+    assert np.allclose(np.asarray(given.key_states[0].object_pose)[:3, 3], tcp[20, :3, 3], atol=1e-9)
+    # a seed without given key states still segments at its gripper events
+    assert [k.name for k in detected.key_states] == ["grasp", "release"]
+    with pytest.raises(AnchorDreamError, match="past its last frame"):
+        anchordream.operator("segment", key_states=[{"seed": "episode_000000", "frame": 10_000}])(
+            seeds[:1], ExpandContext(rng=np.random.default_rng(0), embodiment=piper))
