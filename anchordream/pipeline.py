@@ -17,6 +17,7 @@ run goes on where it stopped.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -191,6 +192,7 @@ class Pipeline:
         todo = [t for t in trajectories
                 if index.get(t.id, {}).get("fingerprint") != fingerprint or not (out_dir / f"{t.id}.mp4").is_file()]
         backbone = self.build_backbone() if todo else None
+        base_settings = GenerationSettings.from_config(m.backbone.generation)
         with progress_bar("generating", total=len(todo)) as advance:
             for traj in todo:
                 render_path = self.out / "renders" / f"{traj.id}.mp4"
@@ -199,8 +201,7 @@ class Pipeline:
                     raise AnchorDreamError(
                         f"{render_path} is {render.shape[2]}x{render.shape[1]} but the cameras tile to "
                         f"{layout.frame_shape[1]}x{layout.frame_shape[0]}; re-run the render stage")
-                settings = GenerationSettings.from_config(m.backbone.generation)
-                settings = GenerationSettings(**{**settings.__dict__, "fps": traj.fps})
+                settings = dataclasses.replace(base_settings, fps=traj.fps)
                 prompt = m.backbone.generation.prompt or traj.task or m.task or ""
                 if not prompt:
                     raise AnchorDreamError("no prompt: set task: in the manifest (or "
