@@ -113,7 +113,8 @@ def anchordream_register_dataset_writers(register):
 
     Called when a writer is first looked up. ``factory(**params)`` must return an object
     whose ``write(path, episodes, fps, *, robot_type=None)`` writes generated episodes
-    (videos, states, actions, task text) to ``path``, all or nothing.
+    (videos, states, actions, task text) to ``path``, all or nothing. A ``write`` that also
+    takes ``seeds`` is given the seed dataset's path (to copy the seeds in beside them).
     """
 
 

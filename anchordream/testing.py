@@ -56,7 +56,7 @@ def raises_one_line(match: str | None = None) -> Iterator[pytest.ExceptionInfo]:
 
 def assert_trajectories_equal(a: Trajectory, b: Trajectory) -> None:
     """Every field of ``a`` and ``b`` equal, arrays exactly."""
-    for name in ("id", "embodiment", "task", "fps", "segments", "key_states", "provenance"):
+    for name in ("id", "embodiment", "task", "fps", "segments", "key_states", "provenance", "recording"):
         assert getattr(a, name) == getattr(b, name), f"{a.id!r}: {name} differs"
     np.testing.assert_array_equal(a.joints, b.joints, err_msg=f"{a.id!r}: joints differ")
     np.testing.assert_array_equal(a.gripper, b.gripper, err_msg=f"{a.id!r}: gripper differs")

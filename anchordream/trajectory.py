@@ -13,9 +13,15 @@ Provenance (a JSON dict) holds ``seed_id`` (the seed demo it came from), ``opera
 chain, each ``{"name", "params"}`` in the order applied) and ``random_seed`` (the entropy of
 the generator it was drawn with), plus what the reader recorded (dataset, episode).
 
+``recording`` (a :class:`~anchordream.recording.Recording`, from the reader) says how the seed
+dataset stored state and action: its units, signs, feature names, action kind, fps, robot
+type and cameras. Operators carry it along unchanged, so the writer writes expanded
+trajectories in the seed's own space.
+
 On disk one trajectory is one safetensors file: the arrays ``joints`` (T, n) float64 and
 ``gripper`` (T,) float64 (opening in metres), and the rest as JSON in the file's metadata
-under the key ``anchordream.trajectory``. :func:`load_trajectories` reads a folder of them.
+under the key ``anchordream.trajectory`` (``recording`` only when there is one, so files
+without it, older ones included, read as before). :func:`load_trajectories` reads a folder of them.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ import numpy as np
 
 from . import atomic
 from .errors import AnchorDreamError
+from .recording import Recording
 
 FORMAT_KEY = "anchordream.trajectory"
 FORMAT_VERSION = 1
@@ -79,6 +86,7 @@ class Trajectory:
     key_states: list[KeyState] = field(default_factory=list)
     provenance: dict[str, Any] = field(default_factory=dict)
     ee_path: np.ndarray | None = None
+    recording: Recording | None = None
 
     def __post_init__(self) -> None:
         self.joints = np.asarray(self.joints, dtype=np.float64)
@@ -131,6 +139,7 @@ class Trajectory:
             "segments": [asdict(s) for s in self.segments],
             "key_states": [asdict(k) for k in self.key_states],
             "provenance": self.provenance,
+            **({"recording": self.recording.to_json()} if self.recording is not None else {}),
         }
 
     def save(self, path: str | Path) -> Path:
@@ -171,6 +180,7 @@ class Trajectory:
                                  object_pose=_tuple2(k.get("object_pose")), object=k.get("object"))
                         for k in meta.get("key_states", [])],
             provenance=meta.get("provenance", {}),
+            recording=Recording.model_validate(meta["recording"]) if meta.get("recording") else None,
         )
 
 

@@ -49,7 +49,7 @@ def main() -> None:
     parser.add_argument("--targets", type=int, default=500)
     args = parser.parse_args()
     print(f"{'robot':<7}{'raw FK+J':>11}{'fk()':>9}{'traj IK':>10}{'iters/wp':>10}{'max err':>16}  (us per waypoint)")
-    for name in ("piper", "panda"):
+    for name in ("piper", "panda", "so101"):
         robot = anchordream.embodiment(name)
         kin = robot.kinematics
         q_path = trajectory(robot)
@@ -78,7 +78,7 @@ def main() -> None:
     print(f"\nIK success on {args.targets} random reachable targets (tcp, 0.1 mm / 0.057 deg tolerance)")
     print(f"{'robot':<7}{'near seed':>11}{'home':>8}{'seed only':>11}{'home+8 rnd':>12}"
           f"{'us/solve near':>15}{'us/solve home':>15}")
-    for name in ("piper", "panda"):
+    for name in ("piper", "panda", "so101"):
         robot = anchordream.embodiment(name)
         rng = np.random.default_rng(0)
         qs = rng.uniform(robot.lower, robot.upper, size=(args.targets, robot.dof))

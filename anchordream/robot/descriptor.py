@@ -1,7 +1,9 @@
 """The embodiment descriptor: a YAML file naming a robot's joints, frames, gripper and cameras.
 
 The format is documented in ``docs/embodiments.md``. It points at the robot's URDF (and
-optionally its MJCF); everything else about the robot is read from there.
+optionally its MJCF); everything else about the robot is read from there. The optional
+``recording:`` key (:class:`~anchordream.recording.RecordingSpec`) says how datasets recorded
+on the robot store its joints, gripper and actions, so readers need no mapping of their own.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ..config.schema import CameraConfig
 from ..errors import EmbodimentError
+from ..recording import RecordingSpec
 
 DESCRIPTOR_VERSION = 1
 
@@ -55,6 +58,15 @@ class CollisionSpec(_Strict):
     table_ignore: list[str] = Field(default_factory=list, description="links that rest on the table")
 
 
+class IKSpec(_Strict):
+    """The robot's default IK weights (``Kinematics.ik``); a call or the ``ik`` operator may override them."""
+
+    pos_weight: float = Field(1.0, gt=0)
+    rot_weight: float | Vector3 = Field(
+        1.0, description="one weight, or three about the x, y, z axes of the IK frame; 0 leaves that rotation free")
+    rot_axes: str | None = Field(None, description="link or frame whose axes rot_weight refers to; null: the IK frame's")
+
+
 class Descriptor(_Strict):
     format: Literal[1] = Field(description="descriptor format version")
     name: str
@@ -70,6 +82,10 @@ class Descriptor(_Strict):
     visual_links: list[str] = Field(min_length=1)
     collision: CollisionSpec = Field(default_factory=CollisionSpec)
     cameras: list[CameraConfig] = Field(default_factory=list)
+    ik: IKSpec = Field(default_factory=IKSpec, description="default IK weights (a 5-joint arm frees one rotation)")
+    recording: RecordingSpec | None = Field(
+        None, description="how the robot's usual recorder (LeRobot's driver) stores state and action: "
+                          "the readers' defaults for datasets recorded on it")
 
 
 class EmbodimentParams(_Strict):

@@ -219,11 +219,18 @@ class Embodiment:
                                   f"options: {', '.join(known)}")
         return options
 
+    def _with_ik_defaults(self, options: dict[str, Any]) -> dict[str, Any]:
+        """The descriptor's IK weights (``ik:``) under the caller's own options."""
+        options = {**self.descriptor.ik.model_dump(), **options}
+        if options["rot_axes"] is not None:
+            self.check_frame(options["rot_axes"])
+        return options
+
     def ik(self, T: Any, q_seed: Any = None, frame: str = "tcp", **options: Any) -> IKResult:
         """Joint values that put ``frame`` at pose ``T``; see :meth:`Kinematics.ik` for options."""
         q_seed = self.home if q_seed is None else self.check_configuration(q_seed)
         self.check_frame(frame)
-        options = self._check_options("ik", options)
+        options = self._with_ik_defaults(self._check_options("ik", options))
         return self.kinematics.ik(self._check_target(T), q_seed, frame, **options)
 
     def ik_trajectory(self, poses: Any, q_seed: Any = None, frame: str = "tcp", **options: Any) -> TrajectoryIKResult:
@@ -233,13 +240,13 @@ class Embodiment:
         poses = self._check_target(poses)
         if poses.ndim != 3:
             raise EmbodimentError(f"{self.name}: ik_trajectory takes (T, 4, 4) poses, got {poses.shape}")
-        options = self._check_options("ik_trajectory", options)
+        options = self._with_ik_defaults(self._check_options("ik_trajectory", options))
         return self.kinematics.ik_trajectory(poses, q_seed, frame, **options)
 
     def reachable(self, T: Any, frame: str = "tcp", **options: Any) -> IKResult:
         """Whether ``T`` can be reached inside the limits (IK from home, canonical seeds, random restarts)."""
         self.check_frame(frame)
-        options = self._check_options("ik", options)
+        options = self._with_ik_defaults(self._check_options("ik", options))
         return self.kinematics.reachable(self._check_target(T), self.home, frame, **options)
 
     def collisions(self, q: Any, gripper_width: float = 0.0, table_height: float | None | str = "default"

@@ -7,7 +7,18 @@ fingers) locked, so ``q`` is exactly the arm joints, in the order given. Named f
 IK is Levenberg-Marquardt damped least squares on the frame error expressed in the frame
 itself (position error ``R^T (p* - p)``, rotation error ``log3(R^T R*)``), with weights on
 position and orientation, projected onto the joint limits after every step; a joint held
-at a limit that the step pushes further is left out of that step. A warm start
+at a limit that the step pushes further is left out of that step. The rotation weight may
+be one per axis (x, y, z) of the IK frame or of another frame (``rot_axes``, a link or named
+frame): an arm with fewer than six joints cannot reach every orientation, and a zero weight
+leaves the rotation about that axis free (neither solved for nor checked; ``rot_err`` is
+the error about the weighted axes). On a 5-joint arm whose pitch joints are parallel (the
+SO-101) the rotation it cannot make is about the axis in the arm's plane normal to the tool
+axis, fixed in the wrist link, not in the TCP frame that turns with the wrist roll: hence
+``rot_axes``. The rotation rows of the Jacobian are the identity approximation of
+``d log3`` while the weights are equal: along the error itself it is exact (the error is
+the rotation's own axis), so the step still descends; unequal weights need the other
+directions too and get the exact ``Jlog3(E) E^T`` (E = R^T R*), without which a large
+error about a free axis turns the steps about the others. A warm start
 (the previous waypoint) makes it converge in one or two steps along a trajectory. From a
 far seed (the home pose) a local solver ends against a joint limit for 28% of random
 reachable targets on PiPER, 11% on Panda: the basin is wrong, not the step (adaptive
@@ -22,7 +33,8 @@ never returns a wrong ``q``: on failure ``q`` is ``None`` and ``reason`` says wh
 
 Collisions use the URDF's collision geometry through coal on the full model (fingers set
 from the gripper opening): self-collision between links that are not adjacent and not in
-the allowed list, and contact with the table, a half-space below ``z = table_height``.
+the allowed list, and contact with the table, a half-space below ``z = table_height`` (a
+mesh's vertices are tested against it directly: see :meth:`Kinematics._collision_model`).
 """
 
 from __future__ import annotations
@@ -47,6 +59,18 @@ L8 = np.array([[0, 0, 0, 0, 0, 0, 0], [0, 0, 0, 1, 1, 1, 1], [0, 1, 1, 0, 0, 1, 
 
 class KinematicsError(AnchorDreamError):
     """A robot description pinocchio cannot use as an arm."""
+
+
+def task_weights(pos_weight: float, rot_weight: float | Sequence[float], name: str = "robot") -> np.ndarray:
+    """The 6 weights of the frame error [position x y z, rotation x y z], frame axes."""
+    rot = np.broadcast_to(np.asarray(rot_weight, dtype=float), (3,)) if np.ndim(rot_weight) in (0, 1) \
+        and np.size(rot_weight) in (1, 3) else None
+    if rot is None or not np.all(np.isfinite(rot)) or np.any(rot < 0):
+        raise KinematicsError(f"{name}: rot_weight is one weight >= 0 or three (about the x, y, z axes), "
+                              f"got {rot_weight!r}")
+    if not (math.isfinite(pos_weight) and pos_weight > 0):
+        raise KinematicsError(f"{name}: pos_weight must be a positive number, got {pos_weight!r}")
+    return np.concatenate([[pos_weight] * 3, rot])
 
 
 @dataclass
@@ -191,25 +215,45 @@ class Kinematics:
 
     # -- inverse kinematics -----------------------------------------------------------------
     def _solve(self, target: pin.SE3, q0: np.ndarray, fid: int, w: np.ndarray, pos_tol: float,
-               rot_tol: float, max_iters: int, check_rot: bool) -> tuple[np.ndarray, float, float, int, bool]:
-        """Levenberg-Marquardt from ``q0``; returns (q, pos_err, rot_err, iterations, converged)."""
+               rot_tol: float, max_iters: int, axes_fid: int | None = None
+               ) -> tuple[np.ndarray, float, float, int, bool]:
+        """Levenberg-Marquardt from ``q0``; returns (q, pos_err, rot_err, iterations, converged).
+
+        ``w`` from :func:`task_weights`, its rotation part about the axes of frame
+        ``axes_fid`` (``None``: of ``fid``); ``rot_err`` is about the axes of positive weight.
+        """
         model, data, lower, upper = self.model, self.data, self.lower, self.upper
         eye = np.eye(self.n)
         q = np.minimum(np.maximum(q0, lower), upper)
         err = np.empty(6)
+        checked = w[3:] > 0
+        exact_rotation = not np.all(w[3:] == w[3])
+        if not exact_rotation:
+            axes_fid = None  # equal weights: the axes they are about do not matter
         pe = re = math.inf
         for it in range(max_iters + 1):
             pin.computeJointJacobians(model, data, q)
-            dM = pin.updateFramePlacement(model, data, fid).actInv(target)
+            placement = pin.updateFramePlacement(model, data, fid)
+            dM = placement.actInv(target)
             err[:3] = dM.translation
             err[3:] = pin.log3(dM.rotation)
+            # the rotation error in the weights' axes: a rotation, so its norm stays
+            to_axes = None if axes_fid is None else \
+                pin.updateFramePlacement(model, data, axes_fid).rotation.T @ placement.rotation
+            if to_axes is not None:
+                err[3:] = to_axes @ err[3:]
             pe = math.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2)
-            re = math.sqrt(err[3] ** 2 + err[4] ** 2 + err[5] ** 2)
-            if pe <= pos_tol and (re <= rot_tol or not check_rot):
+            re = float(np.linalg.norm(err[3:][checked]))
+            if pe <= pos_tol and re <= rot_tol:
                 return q, pe, re, it, True
             if it == max_iters:
                 break
             J = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+            if exact_rotation:
+                J = J.copy()
+                J[3:] = pin.Jlog3(dM.rotation) @ dM.rotation.T @ J[3:]
+                if to_axes is not None:
+                    J[3:] = to_axes @ J[3:]
             JtW = J.T * w
             we = w * err
             # Sugihara's damping: the squared weighted error plus a small bias keeps steps
@@ -228,18 +272,21 @@ class Kinematics:
         return q, pe, re, max_iters, False
 
     def ik(self, T: np.ndarray, q_seed: np.ndarray, frame: str, *, pos_weight: float = 1.0,
-           rot_weight: float = 1.0, pos_tol: float = 1e-4, rot_tol: float = 1e-3,
+           rot_weight: float | Sequence[float] = 1.0, pos_tol: float = 1e-4, rot_tol: float = 1e-3,
            max_iters: int = 60, canonical_seeds: bool = True, restarts: int = 0,
-           seed: int = 0) -> IKResult:
+           seed: int = 0, rot_axes: str | None = None) -> IKResult:
         """Solve for ``frame`` at ``T`` from ``q_seed``; ``rot_weight=0`` solves position only.
 
+        ``rot_weight`` is one weight or three, about the x, y, z axes of ``frame`` (or of the
+        frame ``rot_axes``); a zero leaves that rotation free (``[1, 1, 0]``: position and
+        tool z axis, roll free).
         If that fails, the canonical seeds (``canonical_seeds``), then ``restarts`` random
         in-limit seeds are tried, in order; the first solution found is returned.
         """
         fid = self.frame_id(frame)
         target = pin.SE3(T[:3, :3], T[:3, 3]) if not isinstance(T, pin.SE3) else T
-        w = np.array([pos_weight] * 3 + [rot_weight] * 3, dtype=float)
-        check_rot = rot_weight > 0
+        w = task_weights(pos_weight, rot_weight, self.name)
+        axes_fid = None if rot_axes is None or rot_axes == frame else self.frame_id(rot_axes)
         starts = itertools.chain(
             [q_seed], self._canonical_seeds(target, q_seed, fid) if canonical_seeds else (),
             self._random_seeds(restarts, seed))
@@ -247,7 +294,7 @@ class Kinematics:
         total = attempts = 0
         for q0 in starts:
             attempts += 1
-            q, pe, re, its, ok = self._solve(target, q0, fid, w, pos_tol, rot_tol, max_iters, check_rot)
+            q, pe, re, its, ok = self._solve(target, q0, fid, w, pos_tol, rot_tol, max_iters, axes_fid)
             total += its
             if ok:
                 return IKResult(q.copy(), True, "ok", pe, re, total, q.copy())
@@ -264,23 +311,24 @@ class Kinematics:
 
     def ik_trajectory(self, poses: np.ndarray, q_seed: np.ndarray, frame: str, *,
                       max_joint_step: float | np.ndarray = 0.5, pos_weight: float = 1.0,
-                      rot_weight: float = 1.0, pos_tol: float = 1e-4, rot_tol: float = 1e-3,
+                      rot_weight: float | Sequence[float] = 1.0, pos_tol: float = 1e-4, rot_tol: float = 1e-3,
                       max_iters: int = 60, canonical_seeds: bool = True, restarts: int = 8,
-                      seed: int = 0) -> TrajectoryIKResult:
+                      seed: int = 0, rot_axes: str | None = None) -> TrajectoryIKResult:
         """Follow ``poses`` (T, 4, 4); each waypoint is warm-started from the last two.
 
         Only the first waypoint may use canonical seeds and random restarts; afterwards a step larger than
         ``max_joint_step`` (rad, scalar or per joint) is a branch flip and fails the trajectory.
         """
         fid = self.frame_id(frame)
-        w = np.array([pos_weight] * 3 + [rot_weight] * 3, dtype=float)
-        check_rot = rot_weight > 0
+        w = task_weights(pos_weight, rot_weight, self.name)
+        axes_fid = None if rot_axes is None or rot_axes == frame else self.frame_id(rot_axes)
         n_steps = len(poses)
         out = np.empty((n_steps, self.n))
         pos_err, rot_err = np.full(n_steps, np.nan), np.full(n_steps, np.nan)
         first = self.ik(poses[0], q_seed, frame, pos_weight=pos_weight, rot_weight=rot_weight,
                         pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters,
-                        canonical_seeds=canonical_seeds, restarts=restarts, seed=seed)
+                        canonical_seeds=canonical_seeds, restarts=restarts, seed=seed,
+                        rot_axes=rot_axes)
         pos_err[0], rot_err[0] = first.pos_err, first.rot_err
         if not first.success:
             return TrajectoryIKResult(None, False, f"waypoint 0: {first.reason}", 0, pos_err, rot_err,
@@ -292,11 +340,11 @@ class Kinematics:
             # constant-velocity extrapolation: the next solution is usually closer to it
             guess = out[k - 1] if k == 1 else 2 * out[k - 1] - out[k - 2]
             target = pin.SE3(poses[k, :3, :3], poses[k, :3, 3])
-            q, pe, re, its, ok = self._solve(target, guess, fid, w, pos_tol, rot_tol, max_iters, check_rot)
+            q, pe, re, its, ok = self._solve(target, guess, fid, w, pos_tol, rot_tol, max_iters, axes_fid)
             total += its
             pos_err[k], rot_err[k] = pe, re
             if not ok and k > 1:  # the extrapolation may overshoot at a turn: retry from the last q
-                q, pe, re, its, ok = self._solve(target, out[k - 1], fid, w, pos_tol, rot_tol, max_iters, check_rot)
+                q, pe, re, its, ok = self._solve(target, out[k - 1], fid, w, pos_tol, rot_tol, max_iters, axes_fid)
                 total += its
                 pos_err[k], rot_err[k] = pe, re
             if not ok:
@@ -346,40 +394,58 @@ class Kinematics:
                                    coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0))
         table_id = geom.addGeometryObject(table)
         table_pairs = []
+        # a mesh meets the table plane when one of its vertices is below it: coal tests a
+        # half-space against every triangle (no bounding volume excludes it), 5-15 ms per
+        # 10k-triangle mesh such as the SO-101's, where the vertices take microseconds
+        table_meshes: dict[int, tuple[int, np.ndarray]] = {}
         for i, obj in enumerate(geom.geometryObjects[:table_id]):
             if link_of(obj) not in self._table_ignore and obj.parentJoint != 0:
                 geom.addCollisionPair(pin.CollisionPair(i, table_id))
                 table_pairs.append(len(geom.collisionPairs) - 1)
+                if isinstance(obj.geometry, coal.BVHModelBase):
+                    table_meshes[table_pairs[-1]] = (i, np.asarray(obj.geometry.vertices()).T.copy())
         gdata = geom.createData()
         fdata = full.createData()
         arm_idx = [full.idx_qs[full.getJointId(n)] for n in self.model.names[1:]]
         finger_idx = [full.idx_qs[full.getJointId(n)] for n in self._gripper_joints]
-        self._collision = (geom, gdata, fdata, table_id, table_pairs, arm_idx, finger_idx, link_of)
+        self._collision = (geom, gdata, fdata, table_id, table_pairs, arm_idx, finger_idx, table_meshes, link_of)
         return self._collision
 
     def _full_q(self, q: np.ndarray, fingers: np.ndarray) -> np.ndarray:
-        geom, gdata, fdata, table_id, table_pairs, arm_idx, finger_idx, _ = self._collision_model()
+        geom, gdata, fdata, table_id, table_pairs, arm_idx, finger_idx, *_ = self._collision_model()
         qf = pin.neutral(self.full)
         qf[arm_idx] = q
         qf[finger_idx] = fingers
         return qf
 
     def _prepare(self, q: np.ndarray, fingers: np.ndarray, table_height: float | None) -> tuple:
-        geom, gdata, fdata, table_id, table_pairs, *_ = self._collision_model()
+        geom, gdata, fdata, table_id, table_pairs, _, _, table_meshes, _ = self._collision_model()
         geom.geometryObjects[table_id].placement = pin.SE3(
             np.eye(3), np.array([0.0, 0.0, table_height or 0.0]))
         for k in table_pairs:
-            gdata.activeCollisionPairs[k] = table_height is not None
+            gdata.activeCollisionPairs[k] = table_height is not None and k not in table_meshes
         pin.updateGeometryPlacements(self.full, fdata, geom, gdata, self._full_q(q, fingers))
         return geom, gdata
+
+    def _meshes_below(self, gdata, table_height: float | None) -> set[int]:
+        """The table pairs (of :meth:`_collision_model`'s meshes) with a vertex under the table."""
+        if table_height is None:
+            return set()
+        below = set()
+        for k, (i, vertices) in self._collision[7].items():
+            placement = gdata.oMg[i]
+            if (placement.rotation[2] @ vertices).min() + placement.translation[2] < table_height:
+                below.add(k)
+        return below
 
     def collisions(self, q: np.ndarray, fingers: np.ndarray, table_height: float | None) -> list[tuple[str, str]]:
         geom, gdata = self._prepare(q, fingers, table_height)
         pin.computeCollisions(geom, gdata, False)
+        below = self._meshes_below(gdata, table_height)
         link_of = self._collision[-1]
         hits = []
         for k, cp in enumerate(geom.collisionPairs):
-            if gdata.activeCollisionPairs[k] and gdata.collisionResults[k].isCollision():
+            if k in below or (gdata.activeCollisionPairs[k] and gdata.collisionResults[k].isCollision()):
                 a, b = geom.geometryObjects[cp.first], geom.geometryObjects[cp.second]
                 pair = (link_of(a) if a.name != TABLE else TABLE, link_of(b) if b.name != TABLE else TABLE)
                 if pair not in hits:
@@ -388,4 +454,4 @@ class Kinematics:
 
     def in_collision(self, q: np.ndarray, fingers: np.ndarray, table_height: float | None) -> bool:
         geom, gdata = self._prepare(q, fingers, table_height)
-        return bool(pin.computeCollisions(geom, gdata, True))
+        return bool(pin.computeCollisions(geom, gdata, True)) or bool(self._meshes_below(gdata, table_height))

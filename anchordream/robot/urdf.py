@@ -27,7 +27,8 @@ def read_urdf_joints(urdf: Path) -> dict[str, UrdfJoint]:
     except (OSError, ET.ParseError) as exc:
         raise EmbodimentError(f"cannot read URDF {urdf}: {exc}") from None
     joints = {}
-    for j in root.iter("joint"):
+    # the robot's own joints only: a <transmission> names joints too, with no parent or child
+    for j in root.findall("joint"):
         limit = j.find("limit")
         get = (lambda k, d: float(limit.get(k, d))) if limit is not None else (lambda k, d: d)
         joints[j.get("name")] = UrdfJoint(
@@ -47,7 +48,7 @@ def descendants(joints: dict[str, UrdfJoint], links: list[str]) -> list[str]:
 
 
 def read_urdf_links(urdf: Path) -> list[str]:
-    return [link.get("name") for link in ET.parse(urdf).getroot().iter("link")]
+    return [link.get("name") for link in ET.parse(urdf).getroot().findall("link")]
 
 
 

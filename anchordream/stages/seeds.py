@@ -18,8 +18,18 @@ from ..trajectory import Trajectory
 
 
 def seed_reader(run) -> Any:
+    """The manifest's reader; one that takes ``recording`` / ``max_opening`` parameters gets the
+    embodiment descriptor's ``recording:`` and gripper opening as defaults the manifest overrides."""
     m = run.manifest
-    return get_manager().create("dataset_reader", m.seed.reader, **m.seed.params)
+    component = get_manager().get("dataset_reader", m.seed.reader)
+    fields = getattr(component.params_model(), "model_fields", {})
+    descriptor = getattr(run.embodiment, "descriptor", None)
+    params = dict(m.seed.params)
+    if "recording" in fields and getattr(descriptor, "recording", None) is not None:
+        params.setdefault("recording", descriptor.recording.model_dump())
+    if "max_opening" in fields and getattr(descriptor, "gripper", None) is not None:
+        params.setdefault("max_opening", descriptor.gripper.max_opening)
+    return component.create(**params)
 
 
 def read_seeds(run) -> list[Trajectory]:

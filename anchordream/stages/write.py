@@ -1,9 +1,14 @@
 """The write stage: the synthetic dataset, one episode per trajectory.
 
-Each episode pairs a trajectory's joints and gripper (state; the action is the next state)
-with its generated video split back into the cameras' views, under its task text (a policy's instruction, not the video model's prompt). The
-dataset writer (``output.writer``) gets the embodiment's name as the robot type, and a
-fresh path beside ``dataset/`` to write. ``meta/anchordream_provenance.json``, recording how
+Each episode pairs a trajectory's state and action with its generated video split back into
+the cameras' views, under its task text (a policy's instruction, not the video model's
+prompt). A trajectory read from a dataset carries its :class:`~anchordream.recording.Recording`:
+state and action are then written in the seed's own feature names, units, signs and action
+kind (joint targets ``lag`` frames ahead, joint deltas, TCP poses or robosuite OSC deltas
+from the embodiment's FK), under the seed's robot type. Without one, the state is radians and
+metres of opening and the action the next state, under the embodiment's name. The dataset
+writer (``output.writer``) gets a fresh path beside ``dataset/`` to write, and the seed
+dataset's path (for its ``include_seeds`` option) when its ``write`` takes ``seeds``. ``meta/anchordream_provenance.json``, recording how
 the dataset was made, goes in, and then the complete dataset is swapped with one this
 pipeline wrote before (:func:`anchordream.atomic.replace_dir`): a run killed at any point
 leaves the old dataset or the new one there. Anybody else's folder is never overwritten.
@@ -11,6 +16,7 @@ leaves the old dataset or the new one there. Anybody else's folder is never over
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -28,16 +34,42 @@ DATASET = "dataset"
 PROVENANCE = "anchordream_provenance.json"
 
 
-def episodes(run, trajectories: list[Trajectory]) -> Iterator[dict[str, Any]]:
-    m = run.manifest
-    names = [*run.embodiment.joint_names, "gripper"]
-    for traj in trajectories:
-        frames, _ = read_video(run.out / "generated" / f"{traj.id}.mp4")
+def state_and_action(traj: Trajectory, robot) -> dict[str, Any]:
+    """The episode's ``state``, ``action``, their feature names and element names: in the seed
+    recording's space when the trajectory has one, else radians / metres with the next state
+    as the action."""
+    rec = traj.recording
+    if rec is None:
+        names = [*robot.joint_names, "gripper"]
         state = np.concatenate([traj.joints, traj.gripper[:, None]], axis=1)
         action = np.concatenate([state[1:], state[-1:]], axis=0)   # absolute targets: the next state
+        return {"state": state, "action": action, "state_names": names, "action_names": names}
+    state = rec.encode_state(traj.joints, traj.gripper)
+    if rec.action is None:
+        action, action_feature, action_names = np.concatenate([state[1:], state[-1:]]), "action", rec.state.names
+    else:
+        tcp = robot.fk(traj.joints, "tcp") if rec.action_kind in ("absolute_ee", "delta_ee", "osc_pose") else None
+        action = rec.encode_action(traj.joints, traj.gripper, tcp)
+        action_feature, action_names = rec.action.feature, rec.action.names
+    return {"state": state, "action": action, "state_feature": rec.state.feature,
+            "action_feature": action_feature, "state_names": rec.state.names, "action_names": action_names}
+
+
+def robot_type(trajectories: list[Trajectory], robot) -> str:
+    """The seed recording's robot type (what LeRobot policies and tools key on), else the embodiment's name."""
+    recorded = next((t.recording.robot_type for t in trajectories if t.recording and t.recording.robot_type), None)
+    return recorded or robot.name
+
+
+def episodes(run, trajectories: list[Trajectory]) -> Iterator[dict[str, Any]]:
+    m = run.manifest
+    for traj in trajectories:
+        frames, _ = read_video(run.out / "generated" / f"{traj.id}.mp4")
         yield {"videos": {c.name: v for c, v in zip(run.cameras, untile(frames, run.layout))},
-               "state": state, "action": action, "task": traj.task or m.seed.task or m.task or "",
-               "state_names": names, "action_names": names}
+               "task": traj.task or m.seed.task or m.task or "",
+               "provenance": {"id": traj.id, "seed_id": traj.provenance.get("seed_id"),
+                              "seed_episode": traj.provenance.get("episode")},
+               **state_and_action(traj, run.embodiment)}
 
 
 def write(run, trajectories: list[Trajectory], provenance: dict[str, Any], replace_ours: bool) -> Path:
@@ -51,7 +83,9 @@ def write(run, trajectories: list[Trajectory], provenance: dict[str, Any], repla
         raise AnchorDreamError(f"{target} exists and was not written by this pipeline; move it away")
     writer = get_manager().create("dataset_writer", m.output.writer, **m.output.params)
     with atomic.staging_dir(target) as staging:
-        writer.write(staging, episodes(run, trajectories), fps.pop(), robot_type=run.embodiment.name)
+        extra = {"seeds": m.seed.path} if "seeds" in inspect.signature(writer.write).parameters else {}
+        writer.write(staging, episodes(run, trajectories), fps.pop(),
+                     robot_type=robot_type(trajectories, run.embodiment), **extra)
         (staging / "meta").mkdir(exist_ok=True)
         atomic.write_json(staging / "meta" / PROVENANCE,
                           {**provenance, "trajectories": [{"id": t.id, **t.provenance} for t in trajectories]})

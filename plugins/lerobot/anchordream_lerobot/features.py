@@ -9,11 +9,11 @@ validate`` checks these parameters without loading lerobot.
 from __future__ import annotations
 
 import re
+from typing import Annotated, Any, Literal
 
-import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator
 
-from anchordream.errors import AnchorDreamError
+from anchordream.recording import ActionKind, GripperMap, JointMap, RecordingSpec
 
 _REF = re.compile(r"^(?P<name>[^\[\]]+?)(\[(?P<index>-?\d+)\]|\[(?P<start>-?\d*):(?P<stop>-?\d*)\])?$")
 
@@ -29,36 +29,56 @@ def parse_ref(ref: str) -> tuple[str, int | slice | None]:
     return m["name"], None
 
 
-def select(values: np.ndarray, ref: str) -> np.ndarray:
-    """The referenced part of a (N, d) or (N,) feature column: (N, k) for slices, (N,) for an index."""
-    _, part = parse_ref(ref)
-    values = np.asarray(values, dtype=np.float64)
-    if part is None:
-        return values
-    if values.ndim != 2:
-        raise AnchorDreamError(f"feature reference {ref!r} indexes a feature that is not a vector")
-    try:
-        return values[:, part]
-    except IndexError:
-        raise AnchorDreamError(f"feature reference {ref!r} is out of range: the feature has "
-                               f"{values.shape[1]} values") from None
+def _form(value: Any) -> str:
+    """Which form a mapping is written in, so a bad one is reported in its own form's terms."""
+    return "reference" if isinstance(value, str) else "off" if value is False else "map"
+
+
+JointsParam = Annotated[Annotated[str, Tag("reference")] | Annotated[list[JointMap], Tag("map")],
+                        Discriminator(_form)]
+GripperParam = Annotated[Annotated[str, Tag("reference")] | Annotated[GripperMap, Tag("map")]
+                         | Annotated[Literal[False], Tag("off")], Discriminator(_form)]
 
 
 class ReaderParams(BaseModel):
+    """Unset (null) parameters come from the embodiment descriptor's ``recording:`` (which the
+    pipeline passes as ``recording``), else from the defaults in their descriptions."""
+
     model_config = ConfigDict(extra="forbid")
-    joints: str = Field("observation.state[0:-1]", description="feature holding the arm joints (rad)")
-    gripper: str | None = Field("observation.state[-1]",
-                                description="feature holding the gripper opening; null: none")
-    gripper_scale: float = Field(1.0, gt=0, description="dataset gripper units -> metres of opening")
-    actions: str | None = Field("action", description="feature holding the actions; null: none")
+    joints: JointsParam | None = Field(
+        None, description="the arm joints: a feature reference in `unit` (default observation.state[0:-1]), "
+                          "or per joint {feature: <element name>, unit, sign, offset} in the embodiment's order")
+    unit: Literal["rad", "deg", "millideg"] = Field("rad", description="unit of a `joints` reference")
+    state: str | None = Field(None, description="feature the per-joint element names are in "
+                                                "(default observation.state)")
+    gripper: GripperParam | None = Field(
+        None, description="the gripper opening: a feature reference in metres times gripper_scale (default "
+                          "observation.state[-1]), or {feature, range: [closed, open]} / {feature, unit}; "
+                          "false: none")
+    gripper_scale: float = Field(1.0, gt=0, description="dataset gripper units -> metres (reference form)")
+    max_opening: float | None = Field(None, gt=0, description="metres a gripper range maps onto "
+                                                              "(default: the embodiment's)")
+    actions: str | Literal[False] | None = Field(None, description="feature holding the actions "
+                                                                   "(default action); false: none")
+    action_kind: Literal[ActionKind, "infer"] | None = Field(
+        None, description="what the actions are; infer (the default): fitted to the states, residual reported")
+    action_joints: list[JointMap] | None = Field(
+        None, description="the actions' own per-joint map when it differs from the state's (units, signs)")
+    action_gripper: GripperMap | None = Field(None, description="the actions' gripper element and map")
+    osc_position_max: float | None = Field(None, gt=0, description="osc_pose: metres per unit input (0.05)")
+    osc_rotation_max: float | None = Field(None, gt=0, description="osc_pose: radians per unit input (0.5)")
+    robot_type: str | None = Field(None, description="robot type to record (default: the dataset's)")
     cameras: dict[str, str] = Field(default_factory=dict,
-                                    description="camera name -> video feature (observation.images.<cam>)")
+                                    description="camera name -> video feature (default: every "
+                                                "observation.images.<camera> video feature)")
     repo_id: str | None = Field(None, description="dataset repo id; local/<folder name> if omitted")
+    recording: RecordingSpec | None = Field(None, description="the embodiment descriptor's recording: "
+                                                              "defaults for the parameters above")
 
     @field_validator("joints", "gripper", "actions")
     @classmethod
-    def _ref(cls, value: str | None) -> str | None:
-        if value is not None:
+    def _ref(cls, value):
+        if isinstance(value, str):
             parse_ref(value)
         return value
 
@@ -70,3 +90,6 @@ class WriterParams(BaseModel):
                                                   "unset: the one write() is given (the embodiment's)")
     use_videos: bool = Field(True, description="cameras as MP4 videos (else PNG images)")
     overwrite: bool = Field(False, description="replace an existing dataset at the path")
+    include_seeds: bool = Field(False, description="copy the seed episodes (frames, videos and all) into "
+                                                   "the dataset ahead of the synthetic ones; "
+                                                   "meta/anchordream_episodes.json says which is which")

@@ -6,6 +6,15 @@ id ``episode_<index>``, with the episode's task text and the dataset and episode
 provenance. ``read_videos`` decodes the mapped cameras' videos with PyAV (training pairs them
 with renders of the same episodes); the dataset object itself decodes with
 :func:`~.decoding.video_backend`.
+
+Every trajectory carries the dataset's :class:`~anchordream.recording.Recording`: which
+elements of the state vector (by info.json's ``names``) are the joints and the gripper, in
+what units, signs and offsets (``q_rad = sign * value * unit + offset``; the gripper from its
+range or length unit to metres), and what the ``action`` feature holds: declared with
+``action_kind``, or inferred by fitting absolute joint targets 0..3 frames ahead (each joint's
+sign fitted, so a driver that flips some joints' signs in its actions is found) and joint
+deltas to the states, each candidate's RMS residual (rad) kept in ``action_fit``. Unset
+parameters come from the embodiment descriptor's ``recording:``.
 """
 
 from __future__ import annotations
@@ -16,10 +25,21 @@ from pathlib import Path
 import numpy as np
 
 from anchordream.errors import AnchorDreamError
+from anchordream.recording import (
+    MAX_LAG,
+    GripperMap,
+    JointMap,
+    Layout,
+    Recording,
+    infer_action,
+    joint_action_fit,
+    layout,
+    same_elements,
+)
 from anchordream.trajectory import Trajectory
 
 from .decoding import video_backend
-from .features import ReaderParams, parse_ref, select
+from .features import ReaderParams, parse_ref
 
 
 def open_dataset(path: Path, repo_id: str | None, episodes: list[int] | None = None):
@@ -89,19 +109,61 @@ def _features(path: Path) -> dict:
     return features
 
 
+def element_names(feature: dict, name: str) -> list[str]:
+    """The element names of a vector feature: info.json ``names`` as a list, or a dict of lists
+    (older recorders: ``{"motors": [...]}``), else the indices."""
+    names = feature.get("names")
+    if isinstance(names, dict):
+        names = [n for part in names.values() for n in (part if isinstance(part, list) else [part])]
+    width = int(np.prod(feature.get("shape") or [1]))
+    if not isinstance(names, list) or len(names) != width:
+        return [str(i) for i in range(width)]
+    return [str(n) for n in names]
+
+
+def _range_names(names: list[str], part) -> list[str]:
+    return names if part is None else (names[part] if isinstance(part, slice) else [names[part]])
+
+
 class LeRobotReader:
     name = "lerobot"
     Params = ReaderParams
 
     def __init__(self, **params):
-        # the registry validated these against Params before building (Component.create)
-        self.params = ReaderParams.model_construct(**params)
+        # validated here, not only by the registry: nested maps (joints, gripper) become models
+        self.params = ReaderParams.model_validate(params)
+        rec, p = self.params.recording, self.params
+        legacy = p.joints is None and rec is None
+        self.joints = p.joints if p.joints is not None else (rec.joints if rec else "observation.state[0:-1]")
+        self.state = p.state or (rec.state if rec else None) or (
+            parse_ref(self.joints)[0] if isinstance(self.joints, str) else "observation.state")
+        if p.gripper is not None:
+            self.gripper = p.gripper or None
+        elif rec is not None:
+            self.gripper = rec.gripper
+        else:
+            self.gripper = "observation.state[-1]" if legacy or isinstance(self.joints, str) else None
+        self.actions_given = p.actions is not None or (rec is not None and rec.action is not None)
+        self.actions = (p.actions or None) if p.actions is not None else (rec.action if rec else "action")
+        self.action_kind = p.action_kind or (rec.action_kind if rec else "infer")
+        self.action_joints = p.action_joints or (rec.action_joints if rec else None)
+        self.action_gripper = p.action_gripper or (rec.action_gripper if rec else None)
+        self.osc = (p.osc_position_max or (rec.osc_position_max if rec else 0.05),
+                    p.osc_rotation_max or (rec.osc_rotation_max if rec else 0.5))
+
+    def cameras(self, features: dict) -> dict[str, str]:
+        """camera -> image feature: the mapped ones, else every video feature."""
+        if self.params.cameras:
+            return dict(self.params.cameras)
+        return {name.removeprefix("observation.images."): name for name, f in features.items()
+                if f.get("dtype") == "video" and name.startswith("observation.images.")}
 
     def check_features(self, features: dict, path: Path) -> None:
         """Every mapped feature exists (cameras as video or image features)."""
-        p = self.params
-        mapped = {"joints": p.joints, "gripper": p.gripper, "actions": p.actions,
-                  **{f"cameras.{cam}": ref for cam, ref in p.cameras.items()}}
+        mapped = {"state" if not isinstance(self.joints, str) else "joints": self.state,
+                  "gripper": self.gripper if isinstance(self.gripper, str) else None,
+                  "actions": self.actions if self.actions_given else None,
+                  **{f"cameras.{cam}": ref for cam, ref in self.params.cameras.items()}}
         for field, ref in mapped.items():
             if ref is None:
                 continue
@@ -114,10 +176,71 @@ class LeRobotReader:
                 raise AnchorDreamError(f"seed.params.{field}: feature {name!r} is "
                                        f"{features[name].get('dtype')}, not a video or image feature")
 
+    def state_layout(self, features: dict, first: np.ndarray, path: Path) -> Layout:
+        """The state vector's layout: which elements are the joints and the gripper, in what units."""
+        p = self.params
+        names = element_names(features[self.state], self.state)
+        if isinstance(self.joints, str):
+            _, part = parse_ref(self.joints)
+            picked = _range_names(list(range(len(names))), part)
+            joints = [JointMap(feature=str(i), unit=p.unit) for i in picked]
+        else:
+            joints = self.joints
+        gripper = self.gripper
+        if isinstance(gripper, str):
+            feature, part = parse_ref(gripper)
+            if feature != self.state or isinstance(part, slice):
+                raise AnchorDreamError(f"seed.params.gripper {gripper!r}: map the gripper to one element "
+                                       f"of the state feature {self.state!r} (e.g. {self.state}[6])")
+            index = (part if part is not None else 0) % len(names)
+            gripper = GripperMap(feature=str(index), unit="m") if p.gripper_scale == 1.0 else \
+                GripperMap(feature=str(index), range=[0.0, 1.0 / p.gripper_scale], max_opening=1.0)
+        if gripper is not None and gripper.max_opening is None and p.max_opening is not None:
+            gripper = gripper.model_copy(update={"max_opening": p.max_opening})
+        return layout(self.state, names, joints, gripper, first)
+
+    def action_recording(self, features: dict, state: Layout, episodes, path: Path) -> dict:
+        """The action part of the :class:`Recording`: its layout, kind, lag and fit."""
+        if self.actions is None or self.actions not in features:
+            return {}
+        names = element_names(features[self.actions], self.actions)
+        kind = self.action_kind
+        out = {"osc_position_max": self.osc[0], "osc_rotation_max": self.osc[1]}
+        if kind in ("absolute_ee", "delta_ee", "osc_pose"):
+            # six pose values, then the gripper (a command in [-1, 1] for osc_pose)
+            gripper = self.action_gripper
+            if gripper is None and len(names) > 6:
+                gripper = (GripperMap(feature=names[6], range=[-1.0, 1.0], max_opening=1.0) if kind == "osc_pose"
+                           else state.gripper_map.model_copy(update={"feature": names[6]}) if state.gripper_map
+                           else None)
+            return {**out, "action": layout(self.actions, names, [], gripper), "action_kind": kind}
+        if kind == "infer":
+            try:
+                kind, lag, lay, fits = infer_action(state, names, episodes, self.actions, self.action_gripper)
+            except AnchorDreamError:
+                if self.actions_given:
+                    raise
+                return {}   # actions nobody asked about, unlike the state: written as the next state
+            return {**out, "action": lay, "action_kind": kind, "action_lag": lag, "action_fit": fits}
+        if self.action_joints is not None:
+            gripper = self.action_gripper or (state.gripper_map.model_copy(
+                update={"feature": state.names[state.gripper]}) if state.gripper is not None
+                and state.names[state.gripper] in names else None)
+            lay = layout(self.actions, names, self.action_joints, gripper)
+        else:
+            lay = same_elements(state, names, self.actions, self.action_gripper)
+        fits = {lag: joint_action_fit(kind, lag, state, lay, episodes)
+                for lag in (range(MAX_LAG + 1) if kind == "absolute_joints" else [1])}
+        lag = min(fits, key=lambda k: fits[k] if fits[k] == fits[k] else float("inf"))
+        return {**out, "action": lay, "action_kind": kind, "action_lag": lag, "action_fit": {kind: fits[lag]}}
+
     def read(self, path: str | Path, episodes: list[int] | None = None) -> list[Trajectory]:
         path = Path(path)
-        ds = open_dataset(path, self.params.repo_id, episodes)
-        self.check_features(ds.meta.features, path)
+        # every episode's table (videos stay on disk): the recording, its action fit included,
+        # is the dataset's, whichever episodes are read
+        ds = open_dataset(path, self.params.repo_id)
+        features = ds.meta.features
+        self.check_features(features, path)
         if ds.meta.total_episodes == 0:
             raise AnchorDreamError(f"seed dataset {path} has no episodes; record some first")
         if episodes is not None:
@@ -125,28 +248,37 @@ class LeRobotReader:
             if unknown:
                 raise AnchorDreamError(f"seed.episodes: {unknown} not in {path} "
                                        f"(it has episodes 0..{ds.meta.total_episodes - 1})")
-        p = self.params
         table = ds.hf_dataset.with_format("numpy")
         episode_of = np.asarray(table["episode_index"])
         frame_of = np.asarray(table["frame_index"])
-        joints_all = select(table[parse_ref(p.joints)[0]], p.joints)
-        if joints_all.ndim == 1:
-            joints_all = joints_all[:, None]
-        grip_all = (select(table[parse_ref(p.gripper)[0]], p.gripper).reshape(len(episode_of), -1)[:, 0]
-                    * p.gripper_scale) if p.gripper else np.zeros(len(episode_of))
+        state_all = np.asarray(table[self.state], dtype=np.float64).reshape(len(episode_of), -1)
+        action_all = (np.asarray(table[self.actions], dtype=np.float64).reshape(len(episode_of), -1)
+                      if self.actions in features and self.actions is not None else None)
         tasks = {int(i): str(t) for t, i in zip(ds.meta.tasks.index, ds.meta.tasks["task_index"])}
         task_of = np.asarray(table["task_index"])
-        out = []
+        rows_of = {}
         for ep in (episodes if episodes is not None else range(ds.meta.total_episodes)):
             rows = np.flatnonzero(episode_of == ep)
-            rows = rows[np.argsort(frame_of[rows])]
             if len(rows) == 0:
                 raise AnchorDreamError(f"seed dataset {path}: episode {ep} is empty; leave it out "
                                        "with seed.episodes")
+            rows_of[ep] = rows[np.argsort(frame_of[rows])]
+        every = [np.flatnonzero(episode_of == ep) for ep in range(ds.meta.total_episodes)]
+        every = [rows[np.argsort(frame_of[rows])] for rows in every if len(rows)]
+        state = self.state_layout(features, state_all[every[0][0]], path)
+        recorded = [(state_all[r], action_all[r]) for r in every] if action_all is not None else []
+        recording = Recording(
+            format="lerobot", robot_type=self.params.robot_type or ds.meta.robot_type or
+            (self.params.recording.robot_type if self.params.recording else None),
+            fps=float(ds.fps), state=state, cameras=self.cameras(features), source=str(path),
+            **self.action_recording(features, state, recorded, path))
+        out = []
+        for ep, rows in rows_of.items():
+            joints, grip = recording.decode_state(state_all[rows])
             out.append(Trajectory(
-                joints=joints_all[rows], gripper=grip_all[rows], fps=float(ds.fps),
+                joints=joints, gripper=grip, fps=float(ds.fps),
                 embodiment=ds.meta.robot_type or "", task=tasks.get(int(task_of[rows[0]]), ""),
-                id=f"episode_{ep:06d}",
+                id=f"episode_{ep:06d}", recording=recording,
                 provenance={"dataset": str(path), "episode": int(ep), "reader": "lerobot"}))
         return out
 
@@ -157,7 +289,7 @@ class LeRobotReader:
         path = Path(path)
         ds = open_dataset(path, self.params.repo_id, episodes)
         self.check_features(ds.meta.features, path)
-        mapped = self.params.cameras
+        mapped = self.cameras(ds.meta.features)
         cameras = list(mapped) if cameras is None else cameras
         if not cameras:
             raise AnchorDreamError("no camera is mapped to a video feature; add seed.params.cameras "

@@ -9,11 +9,21 @@ arrays and ``task`` (text; each frame carries it, so ``meta/tasks.parquet`` and 
 The dataset is built with ``LeRobotDataset.create / add_frame / save_episode / finalize`` in a
 temporary folder next to ``path`` and renamed into place once complete, so a failure never
 leaves half a dataset. Features: ``observation.state``, ``action``,
-``observation.images.<camera>``.
+``observation.images.<camera>`` (an episode's ``state_feature`` / ``action_feature`` rename
+the first two, to the seed's own).
+
+``write(..., seeds=<seed dataset>)`` with the ``include_seeds`` parameter copies the seed
+dataset's episodes, frames, videos and all, ahead of the synthetic ones (LeRobot's own
+``aggregate_datasets``); the synthetic episodes then take the seed's features, fps and robot
+type, and must match them. ``meta/anchordream_episodes.json`` says, per episode index,
+whether it is a seed or a synthetic episode and which seed episode it came from (each
+episode's ``provenance`` mapping).
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import itertools
 import os
 import shutil
@@ -46,13 +56,21 @@ def quiet_lerobot() -> None:
     disable_progress_bar()
 
 
+EPISODES = "anchordream_episodes.json"
+
+
+def _keys(ep: Mapping[str, Any]) -> tuple[str, str]:
+    return ep.get("state_feature") or "observation.state", ep.get("action_feature") or "action"
+
+
 def _features(first: Mapping[str, Any], use_videos: bool) -> dict:
     state, action = np.asarray(first["state"]), np.asarray(first["action"])
+    state_key, action_key = _keys(first)
     feats = {
-        "observation.state": {"dtype": "float32", "shape": (state.shape[1],),
-                              "names": list(first.get("state_names") or [f"s{i}" for i in range(state.shape[1])])},
-        "action": {"dtype": "float32", "shape": (action.shape[1],),
-                   "names": list(first.get("action_names") or [f"a{i}" for i in range(action.shape[1])])},
+        state_key: {"dtype": "float32", "shape": (state.shape[1],),
+                    "names": list(first.get("state_names") or [f"s{i}" for i in range(state.shape[1])])},
+        action_key: {"dtype": "float32", "shape": (action.shape[1],),
+                     "names": list(first.get("action_names") or [f"a{i}" for i in range(action.shape[1])])},
     }
     for cam, frames in first.get("videos", {}).items():
         h, w = np.asarray(frames).shape[1:3]
@@ -63,6 +81,35 @@ def _features(first: Mapping[str, Any], use_videos: bool) -> dict:
         feats[f"observation.images.{cam}"] = {"dtype": "video" if use_videos else "image",
                                               "shape": (h, w, 3), "names": ["height", "width", "channels"]}
     return feats
+
+
+def _seed_features(seeds: Path, ours: dict) -> tuple[dict, int, str | None]:
+    """The seed dataset's features (what the synthetic episodes must match), fps and robot type."""
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+    from lerobot.utils.constants import DEFAULT_FEATURES
+
+    if not (Path(seeds) / "meta" / "info.json").is_file():
+        raise AnchorDreamError(f"include_seeds copies a LeRobot seed dataset, and {seeds} is not one; set "
+                               "output.params.include_seeds: false (or convert the seeds to LeRobot first)")
+    meta = LeRobotDatasetMetadata(f"local/{Path(seeds).name}", root=seeds)
+    theirs = {k: {key: v for key, v in f.items() if key != "info"}
+              for k, f in meta.features.items() if k not in DEFAULT_FEATURES}
+    if set(theirs) != set(ours):
+        raise AnchorDreamError(
+            f"include_seeds: the seed dataset {seeds} has features {sorted(theirs)} but the synthetic episodes "
+            f"have {sorted(ours)}; render the seed's cameras ({', '.join(k for k in theirs if k.startswith('observation.images.'))}) "
+            "or set output.params.include_seeds: false")
+    for key, feature in theirs.items():
+        shape = tuple(feature["shape"])
+        if shape != tuple(ours[key]["shape"]):
+            raise AnchorDreamError(f"include_seeds: {key!r} is {shape} in the seed dataset but "
+                                   f"{tuple(ours[key]['shape'])} in the synthetic episodes; render at the seed's "
+                                   "image size or set output.params.include_seeds: false")
+        if feature["dtype"] != ours[key]["dtype"]:
+            raise AnchorDreamError(f"include_seeds: {key!r} is {feature['dtype']} in the seed dataset but "
+                                   f"{ours[key]['dtype']} in the synthetic episodes; set "
+                                   "output.params.use_videos to match, or include_seeds: false")
+    return {k: {**v, "shape": tuple(v["shape"])} for k, v in theirs.items()}, int(meta.fps), meta.robot_type
 
 
 def _check(i: int, ep: Mapping[str, Any], features: dict) -> int:
@@ -78,6 +125,9 @@ def _check(i: int, ep: Mapping[str, Any], features: dict) -> int:
     if bad:
         raise AnchorDreamError(f"synthetic episode {i}: {n} states but {bad}; every stream needs one "
                                "value per frame")
+    if _keys(ep)[0] not in features or _keys(ep)[1] not in features:
+        raise AnchorDreamError(f"synthetic episode {i} names its state and action {_keys(ep)}, the first "
+                               "episode did otherwise; every episode needs the same features")
     cams = {f"observation.images.{c}" for c in ep.get("videos", {})}
     expected = {k for k in features if k.startswith("observation.images.")}
     if cams != expected:
@@ -95,7 +145,7 @@ class LeRobotWriter:
         self.params = WriterParams.model_construct(**params)
 
     def write(self, path: str | Path, episodes: Iterable[Mapping[str, Any]], fps: float,
-              robot_type: str | None = None) -> Path:
+              robot_type: str | None = None, seeds: str | Path | None = None) -> Path:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         quiet_lerobot()
@@ -105,32 +155,74 @@ class LeRobotWriter:
                                    "output.params.overwrite: true")
         if float(fps) != int(fps) or fps <= 0:
             raise AnchorDreamError(f"LeRobot datasets need a whole, positive fps; got {fps}")
+        if self.params.include_seeds and seeds is None:
+            raise AnchorDreamError("include_seeds: this write was given no seed dataset to copy; the "
+                                   "pipeline passes seed.path (a LeRobot dataset)")
         episodes = iter(episodes)
         first = next(episodes, None)
         if first is None:
             raise AnchorDreamError("no synthetic episodes to write")
-        tmp = atomic.unused_dir_name(path)   # LeRobotDataset.create makes the folder itself
+        robot_type = self.params.robot_type or robot_type
         features = _features(first, self.params.use_videos)
-        ds = LeRobotDataset.create(self.params.repo_id or f"local/{path.name}", fps=int(fps),
-                                   features=features, root=tmp,
-                                   robot_type=self.params.robot_type or robot_type,
-                                   use_videos=self.params.use_videos, video_backend="pyav")
+        if self.params.include_seeds:
+            features, seed_fps, robot_type = _seed_features(Path(seeds), features)
+            if seed_fps != int(fps):
+                raise AnchorDreamError(f"include_seeds: the seed dataset runs at {seed_fps} fps, the synthetic "
+                                       f"episodes at {fps}; leave time_rescale out or set include_seeds: false")
+        tmp = atomic.unused_dir_name(path)   # LeRobotDataset.create makes the folder itself
+        synthetic = atomic.unused_dir_name(tmp) if self.params.include_seeds else tmp
+        repo_id = self.params.repo_id or f"local/{path.name}"
+        ds = LeRobotDataset.create(repo_id, fps=int(fps), features=features, root=synthetic,
+                                   robot_type=robot_type, use_videos=self.params.use_videos,
+                                   video_backend="pyav")
+        sources = []
         try:
             for i, ep in enumerate(itertools.chain([first], episodes)):
                 n = _check(i, ep, features)
+                state_key, action_key = _keys(ep)
                 state = np.asarray(ep["state"], dtype=np.float32)
                 action = np.asarray(ep["action"], dtype=np.float32)
                 videos = {f"observation.images.{c}": np.asarray(v, dtype=np.uint8)
                           for c, v in ep.get("videos", {}).items()}
                 for t in range(n):
-                    frame = {"observation.state": state[t], "action": action[t], "task": str(ep["task"])}
+                    frame = {state_key: state[t], action_key: action[t], "task": str(ep["task"])}
                     frame.update({k: v[t] for k, v in videos.items()})
                     ds.add_frame(frame)
                 ds.save_episode()
+                sources.append({"source": "synthetic", **dict(ep.get("provenance") or {})})
             ds.finalize()
+            if self.params.include_seeds:
+                seed_count = _aggregate(Path(seeds), synthetic, tmp, repo_id)
+                sources = [{"source": "seed", "seed_episode": k} for k in range(seed_count)] + sources
+            atomic.write_json(tmp / "meta" / EPISODES,
+                              [{"episode_index": i, **src} for i, src in enumerate(sources)])
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+        finally:
+            if synthetic != tmp:
+                shutil.rmtree(synthetic, ignore_errors=True)
         atomic.replace_dir(tmp, path)
         return path
 
+
+def _aggregate(seeds: Path, synthetic: Path, target: Path, repo_id: str) -> int:
+    """The seed dataset's episodes, then the synthetic ones, as one dataset at ``target``
+    (LeRobot's ``aggregate_datasets`` copies the data and video files); the seed episode count."""
+    import logging
+
+    from lerobot.datasets.aggregate import aggregate_datasets
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+
+    logging.getLogger("lerobot.datasets.aggregate").setLevel(logging.WARNING)
+    count = LeRobotDatasetMetadata(f"local/{seeds.name}", root=seeds).total_episodes
+    try:
+        # its progress bars (tqdm, to stderr, with no switch) stay off the terminal
+        with contextlib.redirect_stderr(io.StringIO()):
+            aggregate_datasets([f"local/{seeds.name}", f"local/{synthetic.name}"], repo_id,
+                               roots=[seeds, synthetic], aggr_root=target)
+    except ValueError as exc:
+        raise AnchorDreamError(f"include_seeds: LeRobot cannot merge the seed dataset {seeds} with the "
+                               f"synthetic episodes ({str(exc).splitlines()[0][:300]}); set "
+                               "output.params.include_seeds: false") from None
+    return count

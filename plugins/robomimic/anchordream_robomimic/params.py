@@ -1,8 +1,10 @@
-"""What the manifest maps: which observation keys hold the arm joints and the gripper."""
+"""What the manifest maps: which observation keys hold the arm joints, the gripper, the
+cameras and the objects, and what the recorded actions are."""
 
 from __future__ import annotations
 
 import re
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -26,6 +28,19 @@ class ReaderParams(BaseModel):
         description="obs key of the finger positions; their absolute values are summed into the opening")
     gripper_scale: float = Field(1.0, gt=0, description="summed finger units -> metres of opening")
     fps: float = Field(20.0, gt=0, description="control rate of the demos (robomimic: 20 Hz)")
+    actions: str | None = Field("actions", description="dataset of each demo holding the actions; null: none")
+    action_kind: Literal["osc_pose", "delta_ee", "absolute_ee", "absolute_joints", "delta_joints"] = Field(
+        "osc_pose", description="what the actions are (robosuite's default controller: osc_pose)")
+    osc_position_max: float = Field(0.05, gt=0, description="osc_pose: the controller's output_max, metres")
+    osc_rotation_max: float = Field(0.5, gt=0, description="osc_pose: the controller's output_max, radians")
+    cameras: dict[str, str] | None = Field(
+        None, description="camera -> obs image key; default: every obs/<camera>_image")
+    image_convention: Literal["opengl", "opencv"] = Field(
+        "opengl", description="opengl: images are stored upside down (robosuite's default) and are flipped; "
+                              "opencv: stored upright")
+    objects: dict[str, str] | None = Field(
+        None, description="object -> obs key prefix with <prefix>_pos and <prefix>_quat (xyzw); default: every "
+                          "such pair, else the first 7 values of obs/object as 'object'")
 
     @field_validator("joints", "gripper")
     @classmethod

@@ -32,4 +32,6 @@ class TestRobomimicReader(DatasetReaderContract):
                 demo.create_dataset("obs/robot0_joint_pos", data=joints)
                 demo.create_dataset("obs/robot0_gripper_qpos", data=np.stack([grip / 2, -grip / 2], axis=1))
                 demo.create_dataset("actions", data=np.zeros((len(joints), 7)))
+                demo.create_dataset("obs/agentview_image", data=rng.integers(0, 255, (len(joints), 8, 8, 3),
+                                                                             dtype=np.uint8))
         return path
