@@ -12,7 +12,7 @@ def anchordream_register_executors(register):
 
 @hookimpl
 def anchordream_register_operators(register):
-    from .expand import feasibility, ik, perturb_keystates, recombine, segment, stitch
+    from .expand import feasibility, ik, perturb_keystates, recombine, retime, segment, stitch
 
     register("segment", segment.SegmentOperator,
              description="subtasks from gripper events or given key states; free vs object-centric")
@@ -21,7 +21,9 @@ def anchordream_register_operators(register):
     register("recombine", recombine.Recombine,
              description="object segments from different seed demos, random or nearest object pose")
     register("stitch", stitch.Stitch,
-             description="min-jerk / slerp free-space transitions within speed limits")
+             description="free-space transitions continuous in velocity and acceleration, within bounds")
     register("ik", ik.IK, description="joint trajectory for the planned TCP path, warm-started")
+    register("retime", retime.Retime,
+             description="time-optimal new timing (toppra) for segments past the joint limits")
     register("feasibility", feasibility.Feasibility,
              description="reject on limits, collisions, IK error, discontinuity, with the reason")

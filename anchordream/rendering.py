@@ -173,6 +173,14 @@ class Renderer(ABC):
         if bad.any():
             raise AnchorDreamError(f"{what}: NaN or infinite joint/gripper values at frame(s) "
                                    f"{np.flatnonzero(bad)[:5].tolist()}; fix or drop those frames")
+        top = self.embodiment.max_opening
+        outside = np.flatnonzero((gripper < -1e-9) | (gripper > top + 1e-9))
+        if len(outside):
+            t = int(outside[0])
+            raise AnchorDreamError(
+                f"{what}: gripper opening {gripper[t]:.4g} at frame {t} is outside {self.embodiment.name}'s "
+                f"[0, {top}] m; map the dataset's gripper unit in seed.params (or clean the seeds: "
+                "seed.cleaning.gripper_tolerance)")
         return joints, gripper, fps
 
     def render(self, trajectory: Trajectory | np.ndarray, cameras: Sequence[CameraSpec],

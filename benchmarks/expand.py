@@ -1,11 +1,21 @@
-"""Time to expand 50 PiPER seed demos x 10 on this machine, and the share spent in IK.
+"""Expansion on scripted and teleop-like seeds, PiPER and Panda, at +-5 and +-10 cm: time,
+acceptance and how the expanded motion compares with its seeds.
 
     python benchmarks/expand.py [--seeds 50] [--per-seed 10] [--workers N]
+                                [--robots piper panda] [--styles scripted teleop] [--ranges 0.05 0.10]
 
-Seeds are the scripted demos of anchordream/demo/seed_demos.py (15 fps, about 10 s each);
-the chain is segment -> perturb_keystates (+/-10 cm, +/-0.3 rad) -> stitch -> ik ->
-feasibility, run through the process executor. Prints wall time (the goal is under 60 s),
-the seconds per operator summed over workers, and IK's share of the operators' time.
+Seeds come from anchordream/demo/seed_demos.py: ``scripted`` stops at every waypoint (15
+fps), ``teleop`` keeps moving through them with sensor noise and repeated frames (30 fps).
+The chain is the default one: segment -> perturb_keystates (+/-range, +/-0.3 rad) -> stitch
+-> ik -> retime -> feasibility, through the process executor. Per configuration it prints:
+
+- wall seconds (goal: 50 seeds x 10 under 60 s) and accepted (goal >= 90 %);
+- drag: horizontal travel of a held object within 3 cm of its grasp height, mean and max
+  over the accepted trajectories (goal <= 5 mm), and the same for the seeds;
+- junction: the largest frame-to-frame TCP velocity change at a segment boundary over the
+  seeds' own 99th percentile of that change (goal <= 1.5);
+- jerk: the 99th percentile of TCP jerk over all accepted frames over the seeds' (goal <= 2);
+- velocity rejections left after retiming (goal 0), and what retiming changed.
 """
 
 from __future__ import annotations
@@ -16,25 +26,73 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 
 MANIFEST = """\
 version: 1
 name: bench-expand
 seed: {{reader: lerobot, path: {seed}}}
-embodiment: {{name: piper}}
+embodiment: {{name: {robot}}}
 expand:
   per_seed: {per_seed}
   seed: 0
   operators:
     - name: segment
     - name: perturb_keystates
-      params: {{range: 0.10, yaw: 0.3}}
+      params: {{range: {range}, yaw: 0.3}}
     - name: stitch
     - name: ik
+    - name: retime
     - name: feasibility
 execution: {{executor: process, workers: {workers}}}
-output: {{path: out}}
+output: {{path: {out}}}
 """
+
+FPS = {"scripted": 15, "teleop": 30}
+
+
+def measure(robot: str, style: str, span: float, args, tmp: Path) -> dict:
+    from anchordream.config import load_manifest
+    from anchordream.demo.seed_demos import make_seed_data
+    from anchordream.expand import motion_quality as mq
+    from anchordream.plugins import get_manager
+    from anchordream.stages import RunContext
+    from anchordream.stages.expand import expand
+    from anchordream.trajectory import load_trajectories
+
+    name = f"{robot}-{style}"
+    seed = tmp / f"seed-{name}"
+    if not seed.exists():
+        make_seed_data(seed, episodes=args.seeds, seed=0, fps=FPS[style], style=style, robot=robot)
+    out = tmp / f"out-{name}-{span}"
+    path = tmp / f"{name}-{span}.yaml"
+    path.write_text(MANIFEST.format(seed=seed, robot=robot, per_seed=args.per_seed, range=span,
+                                    workers=args.workers, out=out))
+    started = time.perf_counter()
+    report = expand(RunContext.from_manifest(load_manifest(path)))
+    wall = time.perf_counter() - started
+
+    emb = get_manager().create("embodiment", robot)
+    seeds = load_trajectories(out / "expand" / "seeds")
+    accepted = load_trajectories(out / "trajectories")
+    seed_tcp = [mq.tcp_positions(emb, s) for s in seeds]
+    tcp = [mq.tcp_positions(emb, t) for t in accepted]
+    fps = seeds[0].fps
+    seed_change = np.percentile(np.concatenate([mq.velocity_changes(p, fps) for p in seed_tcp]), 99)
+    seed_jerk = np.percentile(np.concatenate([mq.jerk(p, fps) for p in seed_tcp]), 99)
+    drag = [mq.held_drag(t, p) for t, p in zip(accepted, tcp)] or [np.nan]
+    junction = [mq.junction_velocity_change(t, p) for t, p in zip(accepted, tcp)] or [np.nan]
+    jerk = np.percentile(np.concatenate([mq.jerk(p, fps) for p in tcp]), 99) if tcp else np.nan
+    return {
+        "config": f"{robot:<6} {style:<8} +-{100 * span:.0f} cm", "wall": wall,
+        "accepted": report["accepted"], "generated": report["generated"],
+        "rejected": report["rejected"], "retime": report.get("counts", {}),
+        "seed_drag": max(mq.held_drag(s, p) for s, p in zip(seeds, seed_tcp)),
+        "drag_mean": float(np.mean(drag)), "drag_max": float(np.max(drag)),
+        "junction": float(np.max(junction)) / seed_change, "jerk": jerk / seed_jerk,
+        "seed_cleaning": report.get("seed_cleaning", {}).get("summary", {}),
+        "operators": report["seconds"]["operators (summed over workers)"],
+    }
 
 
 def main() -> None:
@@ -42,32 +100,37 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=50)
     parser.add_argument("--per-seed", type=int, default=10)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--robots", nargs="+", default=["piper", "panda"])
+    parser.add_argument("--styles", nargs="+", default=["scripted", "teleop"])
+    parser.add_argument("--ranges", nargs="+", type=float, default=[0.05, 0.10])
     args = parser.parse_args()
 
-    from anchordream.demo.seed_demos import make_seed_data
-    from anchordream.config import load_manifest
-    from anchordream.stages import RunContext
-    from anchordream.stages.expand import expand
-
+    print(f"{args.seeds} seeds x {args.per_seed} per configuration, {args.workers} workers, "
+          f"{os.cpu_count()} CPUs")
+    print(f"{'configuration':<24} {'wall s':>7} {'accepted':>9} {'drag mm mean/max':>17} "
+          f"{'seed drag':>9} {'junction':>8} {'jerk':>5}  rejected / retimed")
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        started = time.perf_counter()
-        seed = make_seed_data(tmp / "seed", episodes=args.seeds, seed=0, fps=15)
-        print(f"seed data: {args.seeds} scripted demos in {time.perf_counter() - started:.1f} s (not counted)")
-        path = tmp / "manifest.yaml"
-        path.write_text(MANIFEST.format(seed=seed, per_seed=args.per_seed, workers=args.workers))
-        started = time.perf_counter()
-        report = expand(RunContext.from_manifest(load_manifest(path)))
-        wall = time.perf_counter() - started
-    ops = report["seconds"]["operators (summed over workers)"]
-    total_ops = sum(ops.values())
-    print(f"expand {args.seeds} seeds x {args.per_seed} (PiPER, {args.workers} workers, "
-          f"{os.cpu_count()} CPUs): {wall:.1f} s wall, {report['accepted']} of {report['generated']} "
-          f"accepted, rejected {report['rejected'] or 'none'}  [goal < 60 s]")
+        for robot in args.robots:
+            for style in args.styles:
+                for span in args.ranges:
+                    r = measure(robot, style, span, args, Path(tmp))
+                    rows.append(r)
+                    share = 100 * r["accepted"] / max(r["generated"], 1)
+                    print(f"{r['config']:<24} {r['wall']:7.1f} {share:8.1f}% "
+                          f"{1000 * r['drag_mean']:8.2f}/{1000 * r['drag_max']:<8.2f} "
+                          f"{1000 * r['seed_drag']:9.2f} {r['junction']:8.2f} {r['jerk']:5.2f}  "
+                          f"{r['rejected'] or 'none'} / {r['retime'] or 'nothing'}"
+                          + (f"  seeds cleaned: {r['seed_cleaning']}" if r["seed_cleaning"] else ""),
+                          flush=True)
+    print("goals: wall < 60 s at 50 x 10, accepted >= 90 %, drag <= 5 mm, junction <= 1.5 x the "
+          "seeds' 99th percentile velocity change, jerk p99 <= 2 x the seeds', no velocity rejections")
+    slowest = max(rows, key=lambda r: r["wall"])
+    ops = slowest["operators"]
+    total = sum(ops.values()) or 1.0
+    print(f"operator seconds (summed over workers) of the slowest, {slowest['config'].strip()}:")
     for name, seconds in sorted(ops.items(), key=lambda kv: -kv[1]):
-        print(f"  {name:<18} {seconds:7.2f} s  ({100 * seconds / total_ops:4.1f} % of operator time)")
-    print(f"IK share: {100 * ops.get('ik', 0.0) / total_ops:.1f} % of operator time, "
-          f"{100 * ops.get('ik', 0.0) / args.workers / wall:.1f} % of wall time per worker")
+        print(f"  {name:<18} {seconds:7.2f} s  ({100 * seconds / total:4.1f} %)")
 
 
 if __name__ == "__main__":

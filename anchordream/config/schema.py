@@ -87,6 +87,19 @@ Params = dict[str, Any]
 
 
 # -- sections ----------------------------------------------------------------------------
+class SeedCleaningConfig(Strict):
+    """How seed demos are cleaned on read (anchordream/stages/cleaning.py)."""
+
+    repeated_frames: bool = Field(True, description="interpolate repeated (stale) frames")
+    longest_repeat: int = Field(3, ge=1, le=100, description="longest run of repeats that is stale")
+    moving: float = Field(1e-3, ge=0, description="rad: a jump after repeats larger than this is motion")
+    outliers: bool = Field(True, description="interpolate single-frame spikes")
+    outlier_threshold: float = Field(0.05, gt=0, description="rad off the neighbours' midpoint")
+    limit_tolerance: float = Field(0.02, ge=0, le=0.5, description="rad past a joint limit that is clamped")
+    gripper_tolerance: float = Field(0.002, ge=0, le=0.05,
+                                     description="metres outside [0, max opening] that are clamped")
+
+
 class SeedConfig(Strict):
     """Where the seed demonstrations come from."""
 
@@ -95,6 +108,8 @@ class SeedConfig(Strict):
     episodes: list[int] | None = Field(None, description="episode indices to use; all if omitted")
     task: str | None = Field(None, description="task text, if the dataset has none")
     params: Params = Field(default_factory=dict, description="reader parameters (feature map, ...)")
+    cleaning: SeedCleaningConfig = Field(default_factory=SeedCleaningConfig,
+                                         description="repeated frames, outliers, readings past limits")
 
 
 class EmbodimentConfig(Strict):

@@ -33,6 +33,7 @@ expand:
       params: {range: 0.05, yaw: 0.2}
     - name: stitch
     - name: ik
+    - name: retime
     - name: feasibility
 render:
   renderer: mujoco

@@ -34,9 +34,14 @@ class ExpandContext:
     notes: list[str] = field(default_factory=list)
     #: seconds spent per operator name, summed over calls (the benchmark reads this)
     timings: Counter = field(default_factory=Counter)
+    #: what operators did that the report counts (``retime``: segments retimed, seconds added)
+    counts: Counter = field(default_factory=Counter)
 
     def reject(self, reason: str) -> None:
         self.rejections[reason] += 1
+
+    def count(self, what: str, amount: float = 1) -> None:
+        self.counts[what] += amount
 
     def note(self, message: str) -> None:
         if message not in self.notes:

@@ -10,6 +10,11 @@ rejects with:
 - ``velocity_limits``: a joint faster than ``velocity_scale`` x its limit;
 - ``acceleration_limits``: a joint accelerating beyond ``max_acceleration``;
 - ``discontinuity``: the TCP jumping faster than ``max_tcp_speed`` between two frames;
+- ``tcp_acceleration`` / ``tcp_jerk``: the TCP's acceleration or jerk (finite differences
+  of its FK path) beyond ``max_tcp_acceleration`` / ``max_tcp_jerk``: a stop-and-go junction
+  shows here, where joint bounds let it pass;
+- ``gripper_range``: an opening outside ``[0, max_opening]`` of the embodiment;
+- ``gripper_rate``: the opening changing faster than ``max_gripper_speed``;
 - ``self_collision`` / ``table_collision``: links in contact (URDF collision geometry),
   checked every ``collision_stride`` frames and on the last.
 
@@ -25,7 +30,8 @@ from ..trajectory import Trajectory
 from .base import ExpandContext
 
 REASONS = ("ik_error", "joint_limits", "velocity_limits", "acceleration_limits", "discontinuity",
-           "self_collision", "table_collision")
+           "tcp_acceleration", "tcp_jerk", "gripper_range", "gripper_rate", "self_collision",
+           "table_collision")
 
 
 class FeasibilityParams(BaseModel):
@@ -33,6 +39,10 @@ class FeasibilityParams(BaseModel):
     velocity_scale: float = Field(1.0, gt=0, description="fraction of the embodiment's velocity limits")
     max_acceleration: float = Field(30.0, gt=0, description="rad/s^2, every joint")
     max_tcp_speed: float = Field(1.0, gt=0, description="m/s between two frames; more is a jump")
+    max_tcp_acceleration: float = Field(10.0, gt=0, description="m/s^2 of the TCP, frame to frame")
+    max_tcp_jerk: float = Field(400.0, gt=0, description="m/s^3 of the TCP, frame to frame (sensor "
+                                "noise in a seed's readings reaches tens)")
+    max_gripper_speed: float = Field(0.5, gt=0, description="m/s of opening change")
     ik_pos_tol: float = Field(1e-3, gt=0, description="metres")
     ik_rot_tol: float = Field(1e-2, gt=0, description="radians")
     collisions: bool = Field(True, description="check self and table collisions")
@@ -73,6 +83,15 @@ def check_trajectory(traj: Trajectory, embodiment, params: FeasibilityParams | N
         speed = np.linalg.norm(np.diff(tcp, axis=0), axis=1) * traj.fps
         if np.any(speed > p.max_tcp_speed) and fail("discontinuity"):
             return reasons
+        for n, bound, reason in ((2, p.max_tcp_acceleration, "tcp_acceleration"), (3, p.max_tcp_jerk, "tcp_jerk")):
+            if len(q) > n and np.any(np.linalg.norm(np.diff(tcp, n=n, axis=0), axis=1) * traj.fps ** n > bound) \
+                    and fail(reason):
+                return reasons
+    grip = traj.gripper
+    if (np.any(grip < -1e-9) or np.any(grip > embodiment.max_opening + 1e-9)) and fail("gripper_range"):
+        return reasons
+    if len(grip) > 1 and np.any(np.abs(np.diff(grip)) * traj.fps > p.max_gripper_speed) and fail("gripper_rate"):
+        return reasons
     if p.collisions:
         height = "default" if p.table_height is None else p.table_height
         frames = sorted({*range(0, len(q), p.collision_stride), len(q) - 1})

@@ -5,6 +5,8 @@ Poses are 4x4 homogeneous matrices in the robot base frame (metres), stacked as 
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from ..geometry import matrix_to_quat, quat_to_matrix, rot_z, slerp
@@ -49,6 +51,41 @@ def min_jerk(n: int) -> np.ndarray:
     return tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
 
 
+def quintic(x0: np.ndarray, v0: np.ndarray, a0: np.ndarray, x1: np.ndarray, v1: np.ndarray,
+            a1: np.ndarray, duration: float, t: np.ndarray) -> np.ndarray:
+    """(len(t), d) values at times ``t`` of the quintic that starts at ``x0`` with velocity
+    ``v0`` and acceleration ``a0`` and ends ``duration`` later at ``x1``, ``v1``, ``a1``: the
+    minimum-jerk motion between those boundary states."""
+    T = duration
+    d = x1 - x0
+    c3 = (20 * d - (8 * v1 + 12 * v0) * T - (3 * a0 - a1) * T ** 2) / (2 * T ** 3)
+    c4 = (-30 * d + (14 * v1 + 16 * v0) * T + (3 * a0 - 2 * a1) * T ** 2) / (2 * T ** 4)
+    c5 = (12 * d - 6 * (v1 + v0) * T + (a1 - a0) * T ** 2) / (2 * T ** 5)
+    t = np.asarray(t, dtype=np.float64)[:, None]
+    return x0 + t * (v0 + t * (a0 / 2 + t * (c3 + t * (c4 + t * c5))))
+
+
+def boundary_state(values: np.ndarray, fps: float, at_end: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(velocity, acceleration) at the first (or, ``at_end``, the last) of a few consecutive
+    samples (k, d), from a least-squares quadratic: robust to sensor noise, exact on a
+    parabola. One sample gives rest."""
+    k = len(values)
+    if k < 2:
+        zero = np.zeros(values.shape[1])
+        return zero, zero
+    fit = _quadratic_fit(k, at_end) @ values   # rows: value, slope, curvature per frame
+    if k == 2:
+        return fit[1] * fps, np.zeros(values.shape[1])
+    return fit[1] * fps, 2 * fit[2] * fps ** 2
+
+
+@lru_cache(maxsize=64)
+def _quadratic_fit(k: int, at_end: bool) -> np.ndarray:
+    """The least-squares map from k samples to the coefficients of a polynomial (degree up to
+    2) in frames, with frame 0 at the first sample (or the last, ``at_end``)."""
+    t = np.arange(k) - (k - 1 if at_end else 0.0)
+    degree = min(2, k - 1)
+    return np.linalg.pinv(np.vander(t, degree + 1, increasing=True))
 
 
 def interpolate(start: np.ndarray, end: np.ndarray, s: np.ndarray) -> np.ndarray:

@@ -3,8 +3,15 @@
 Each grasp (the gripper closes) and each release (it opens) is a key state whose object
 frame is taken from the TCP there (see :func:`poses.object_frame`): object ``object<i>`` for
 the i-th grasp, ``target<i>`` for the place of the i-th release. Around each event an
-object-centric segment (``approach`` seconds before it, ``retreat`` after, never
-overlapping the next one) follows that object; free-space segments fill the gaps.
+object-centric segment follows that object; free-space segments fill the gaps.
+
+A segment lasts as long as the motion is about the object: from the last time before the
+event that the TCP was away from it to the first time after that it is away again, away
+meaning ``leave_height`` above the TCP's height at the event or ``leave_radius`` from it
+horizontally. So a grasp keeps the lift (a transition that starts before the lift would
+drag the held object along the table), a place keeps its descent, and a release keeps the
+retreat of the open gripper. Each segment covers at least ``approach`` seconds before its
+event and ``retreat`` after, and ends halfway to the next event at the latest.
 
 Events are found with hysteresis on the opening, normalised by the demo's own stroke (the
 opening range it uses): closed below ``close_at``, open again above ``open_at``, each state
@@ -39,6 +46,10 @@ class SegmentParams(BaseModel):
     min_stroke: float = Field(0.005, gt=0, description="metres of opening change that count as closing")
     approach: float = Field(1.0, gt=0, description="seconds before an event that follow its object")
     retreat: float = Field(0.5, ge=0, description="seconds after an event that follow its object")
+    leave_height: float = Field(0.05, gt=0, description="metres above its height at the event that "
+                                "the TCP has left the object (the lift after a grasp)")
+    leave_radius: float = Field(0.06, gt=0, description="metres from the event's TCP position, "
+                                "horizontally, that the TCP has left the object")
     key_states: list[KeyStateSpec] = Field(
         default_factory=list, description="key states per seed; replace the gripper events there")
 
@@ -119,7 +130,8 @@ class SegmentOperator:
         keys = [KeyState(frame=f, name=name, object=obj,
                          object_pose=tuple(map(tuple, object_frame(tcp[f]).tolist())))
                 for f, name, obj in events]
-        segments = self._segments(traj, [f for f, _, _ in events], [o for _, _, o in events])
+        segments = self._segments(traj, tcp[:, :3, 3], [f for f, _, _ in events],
+                                  [o for _, _, o in events])
         prov = traj.with_step(self.name, p.model_dump())
         prov.setdefault("seed_id", traj.id)
         return traj.replace(segments=segments, key_states=keys, provenance=prov, ee_path=None)
@@ -138,14 +150,24 @@ class SegmentOperator:
             out.append((frame, name, obj))
         return out
 
-    def _segments(self, traj: Trajectory, frames: list[int], objects: list[str]) -> list[Segment]:
+    def _segments(self, traj: Trajectory, tcp: np.ndarray, frames: list[int],
+                  objects: list[str]) -> list[Segment]:
+        p = self.params
         n, fps = len(traj), traj.fps
-        pre, post = int(round(self.params.approach * fps)), int(round(self.params.retreat * fps))
+        pre, post = int(round(p.approach * fps)), int(round(p.retreat * fps))
         windows = []
         for i, f in enumerate(frames):
-            start = max(f - pre, 0 if i == 0 else (frames[i - 1] + f) // 2 + 1)
-            end = min(f + post + 1, n if i == len(frames) - 1 else (f + frames[i + 1]) // 2 + 1)
-            windows.append((start, end))
+            first = 0 if i == 0 else (frames[i - 1] + f) // 2 + 1
+            stop = n if i == len(frames) - 1 else (f + frames[i + 1]) // 2 + 1
+            rel = tcp - tcp[f]
+            near = (rel[:, 2] < p.leave_height) & (np.hypot(rel[:, 0], rel[:, 1]) < p.leave_radius)
+            away_before = np.flatnonzero(~near[:f])
+            away_after = np.flatnonzero(~near[f:])
+            start = away_before[-1] if len(away_before) else 0
+            end = f + away_after[0] + 1 if len(away_after) else n
+            start = max(min(start, f - pre), first)
+            end = min(max(end, f + post + 1), stop)
+            windows.append((int(start), int(end)))
         segments, cursor = [], 0
         for (start, end), obj in zip(windows, objects):
             if start > cursor:

@@ -1,12 +1,26 @@
 """``stitch``: rebuild the free-space transitions between (moved) object segments.
 
 Each free segment becomes a new motion from the pose where the previous segment ends to the
-pose where the next one starts: min-jerk in position, slerp in rotation. Its duration is the
-shortest that keeps the TCP's peak speed within ``max_speed`` and its peak turn rate within
-``max_turn_rate`` (a min-jerk profile peaks at 1.875x its mean rate), and at least
-``min_duration``. The first free segment starts at the seed's first pose and the last one
-ends at its last pose, so every expanded trajectory starts and ends where its seed did.
-The warm-start joints and the gripper are interpolated with the same profile.
+pose where the next one starts, continuous there in position, velocity and acceleration:
+the minimum-jerk motion between the two boundary states (a quintic in position and in the
+rotation vector relative to the start pose), whose velocity and acceleration are those of
+the adjacent segments (a quadratic fitted on ``boundary_frames`` of them, which the seed's
+sensor noise does not throw off). A junction is then as smooth as the seed's own motion: a
+seed moving through the junction keeps moving.
+
+A transition takes the fewest frames that keep its peak TCP speed within ``max_speed``, its
+turn rate within ``max_turn_rate``, its acceleration and jerk within ``max_acceleration``
+and ``max_jerk`` (by default the seed's own 99th percentiles, measured on its smoothed path
+inside its segments) and its path within ``max_overshoot`` of the box of its two ends, and
+lasts at least ``min_duration``; a boundary already faster than a bound raises that bound
+to it. When no duration fits, the boundary accelerations are left out (C1), then the
+boundary velocities too (C0, the old stop at the junction); the trajectory's provenance
+lists which each junction got. The first free segment starts at the seed's first pose and
+the last one ends at its last pose, so every expanded trajectory starts and ends where its
+seed did. The warm-start joints and the gripper are interpolated with a min-jerk profile.
+
+Joint limits are not known here (IK comes later): the ``retime`` operator slows what the
+joints cannot follow.
 """
 
 from __future__ import annotations
@@ -14,32 +28,155 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..errors import AnchorDreamError
 from ..trajectory import KeyState, Segment, Trajectory
 from .base import ExpandContext
-from ..geometry import rotation_angle
-from .poses import interpolate, min_jerk, tcp_path
+from .poses import boundary_state, min_jerk, quintic, tcp_path
 
-#: peak / mean rate of the min-jerk profile
-MIN_JERK_PEAK = 1.875
+#: floors of the seed-derived bounds, for seeds that barely move
+MIN_ACCELERATION, MIN_JERK = 0.2, 2.0
 
 
 class StitchParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
     max_speed: float = Field(0.25, gt=0, description="peak TCP speed of a transition, m/s")
     max_turn_rate: float = Field(1.5, gt=0, description="peak TCP turn rate, rad/s")
+    max_acceleration: float | None = Field(
+        None, gt=0, description="peak TCP acceleration, m/s^2; the seed's 99th percentile if omitted")
+    max_jerk: float | None = Field(
+        None, gt=0, description="peak TCP jerk, m/s^3; the seed's 99th percentile if omitted")
     min_duration: float = Field(0.3, ge=0, description="shortest transition, seconds")
+    max_duration: float = Field(10.0, gt=0, description="longest transition, seconds")
+    max_overshoot: float = Field(0.03, gt=0, description="metres a transition may swing out of "
+                                 "the box of its two ends (a third of it downwards)")
+    boundary_frames: int = Field(5, ge=2, description="frames of a segment its boundary velocity "
+                                 "and acceleration are fitted on")
 
 
-def transition_frames(start: np.ndarray, end: np.ndarray, fps: float, p: StitchParams) -> int:
-    """Frames of a min-jerk move from ``start`` to ``end`` (both poses included)."""
-    dist = float(np.linalg.norm(end[:3, 3] - start[:3, 3]))
-    turn = rotation_angle(start[:3, :3], end[:3, :3])
-    seconds = max(MIN_JERK_PEAK * dist / p.max_speed, MIN_JERK_PEAK * turn / p.max_turn_rate,
-                  p.min_duration)
-    return max(2, math.ceil(seconds * fps) + 1)
+def seed_motion_limits(path: np.ndarray, segments: list[Segment], fps: float) -> tuple[float, float]:
+    """99th percentiles of TCP acceleration and jerk (m/s^2, m/s^3) inside the segments of
+    ``path``, on a Savitzky-Golay smoothed path (finite differences of raw readings measure the
+    sensor noise, amplified by fps^3)."""
+    from scipy.signal import savgol_filter
+
+    window = max(5, int(round(fps / 5)) | 1)
+    acc, jerk = [], []
+    for seg in segments:
+        xyz = path[seg.start:seg.end, :3, 3]
+        if len(xyz) < 2 * window:
+            continue
+        inner = slice(window // 2, len(xyz) - window // 2)  # the padded ends would invent motion
+        for out, deriv in ((acc, 2), (jerk, 3)):
+            values = savgol_filter(xyz, window, 3, deriv=deriv, delta=1 / fps, axis=0, mode="nearest")
+            out.append(np.linalg.norm(values[inner], axis=1))
+    if not acc:
+        return MIN_ACCELERATION, MIN_JERK
+    return (max(float(np.percentile(np.concatenate(acc), 99)), MIN_ACCELERATION),
+            max(float(np.percentile(np.concatenate(jerk), 99)), MIN_JERK))
+
+
+class _Boundary:
+    """Pose, linear and angular (body frame) velocity and acceleration at a junction."""
+
+    def __init__(self, path: np.ndarray, frames: range, fps: float, at_end: bool):
+        window = path[frames.start:frames.stop]
+        ref = window[-1] if at_end else window[0]
+        self.pose = ref
+        self.v, self.a = boundary_state(window[:, :3, 3], fps, at_end)
+        rotvecs = np.array([pin.log3(ref[:3, :3].T @ R) for R in window[:, :3, :3]])
+        self.w, self.alpha = boundary_state(rotvecs, fps, at_end)
+
+
+def _fits(n: int, start: _Boundary, end: _Boundary, r1: np.ndarray, jlog: np.ndarray, fps: float,
+          bounds: tuple[float, ...], box: tuple[np.ndarray, np.ndarray],
+          keep: tuple[float, float]) -> tuple[float, np.ndarray, np.ndarray]:
+    """(worst bound ratio, positions (n+1, 3), rotation vectors (n+1, 3)) of an n-step
+    transition; ``keep`` scales the boundary velocities and accelerations (1: matched, 0:
+    from rest)."""
+    T, t = n / fps, np.arange(n + 1) / fps
+    kv, ka = keep
+    xyz = quintic(start.pose[:3, 3], kv * start.v, ka * start.a, end.pose[:3, 3], kv * end.v, ka * end.a, T, t)
+    rot = quintic(np.zeros(3), kv * start.w, ka * start.alpha, r1, kv * jlog @ end.w, ka * jlog @ end.alpha, T, t)
+    speed, acc, jerk, turn = bounds
+    lo, hi = box
+    outside = max(0.0, float((lo - xyz).max()), float((xyz - hi).max()))
+    worst = max(np.linalg.norm(np.diff(xyz, axis=0), axis=1).max() * fps / speed,
+                np.linalg.norm(np.diff(rot, axis=0), axis=1).max() * fps / turn,
+                0.0 if outside == 0.0 else 1.0 + outside)
+    if n >= 2:
+        worst = max(worst, np.linalg.norm(np.diff(xyz, n=2, axis=0), axis=1).max() * fps ** 2 / acc)
+    if n >= 3:
+        worst = max(worst, np.linalg.norm(np.diff(xyz, n=3, axis=0), axis=1).max() * fps ** 3 / jerk)
+    return worst, xyz, rot
+
+
+def _fewest_frames(evaluate, lo: int, hi: int):
+    """The fewest frames in [lo, hi] whose transition keeps within the bounds (a longer one
+    is gentler, until its boundary motion swings it out): grow geometrically to the first
+    that fits, then bisect back. Returns (worst ratio, n, xyz, rot) of that one, or of the
+    closest to the bounds when none fits."""
+    best, n, prev = None, lo, lo - 1
+    while True:
+        worst, xyz, rot = evaluate(n)
+        if best is None or worst < best[0]:
+            best = (worst, n, xyz, rot)
+        if worst <= 1.0 or n >= hi:
+            break
+        prev, n = n, min(hi, max(n + 1, int(n * 1.25)))
+    if best[0] > 1.0:
+        return best
+    low, high = prev, best[1]
+    while high - low > 1:
+        mid = (low + high) // 2
+        worst, xyz, rot = evaluate(mid)
+        if worst <= 1.0:
+            high, best = mid, (worst, mid, xyz, rot)
+        else:
+            low = mid
+    return best
+
+
+def transition(start: _Boundary, end: _Boundary, fps: float, p: StitchParams,
+               motion: tuple[float, float]) -> tuple[np.ndarray, str]:
+    """(n+1, 4, 4) poses of the transition from ``start`` to ``end``, both included, and how
+    its ends join: "C2" (position, velocity and acceleration continuous); "C1" (the boundary
+    accelerations left out: no C2 transition kept within the bounds); "C0" (from rest to rest,
+    the last resort: the boundary motion could not be carried on within the bounds, e.g. a
+    fast lift with no room above it); "bounds exceeded" (the closest to the bounds, when not
+    even that fits)."""
+    r1 = pin.log3(start.pose[:3, :3].T @ end.pose[:3, :3])
+    jlog = pin.Jlog3(pin.exp3(r1))
+    acc, jerk = motion
+
+    def bound(limit: float, at_start: np.ndarray, at_end: np.ndarray) -> float:
+        return max(limit, 1.02 * float(np.linalg.norm(at_start)), 1.02 * float(np.linalg.norm(at_end)))
+
+    bounds = (bound(p.max_speed, start.v, end.v), bound(p.max_acceleration or acc, start.a, end.a),
+              p.max_jerk or jerk, bound(p.max_turn_rate, start.w, end.w))
+    a, b = start.pose[:3, 3], end.pose[:3, 3]
+    # the path stays in the box of its two ends, give or take max_overshoot (a third of it
+    # downwards, where the table is; twice upwards, where a lift carries on)
+    o = p.max_overshoot
+    box = (np.minimum(a, b) - [o, o, o / 3], np.maximum(a, b) + [o, o, 2 * o])
+    dist = float(np.linalg.norm(b - a))
+    lo = max(1, math.ceil(fps * max(p.min_duration, dist / bounds[0], np.linalg.norm(r1) / bounds[3])))
+    hi = max(lo, math.ceil(fps * p.max_duration))
+    result, joint = None, "C2"
+    for keep, joint in (((1.0, 1.0), "C2"), ((1.0, 0.0), "C1"), ((0.0, 0.0), "C0")):
+        found = _fewest_frames(lambda n: _fits(n, start, end, r1, jlog, fps, bounds, box, keep), lo, hi)
+        if result is None or found[0] < result[0]:
+            result = found
+        if found[0] <= 1.0:
+            break
+    worst, n, xyz, rot = result
+    poses = np.tile(np.eye(4), (n + 1, 1, 1))
+    poses[:, :3, 3] = xyz
+    poses[:, :3, :3] = [start.pose[:3, :3] @ pin.exp3(r) for r in rot]
+    poses[0], poses[-1] = start.pose, end.pose
+    return poses, joint if worst <= 1.0 else "bounds exceeded"
 
 
 class Stitch:
@@ -64,24 +201,43 @@ class Stitch:
                          "segment; its path is kept as it is")
             return traj.replace(provenance=traj.with_step(self.name, self.params.model_dump()))
         pieces: list[tuple] = []  # (path, joints, gripper, Segment fields or None for free)
-        last = len(traj) - 1
+        last, fps, k = len(traj) - 1, traj.fps, self.params.boundary_frames
+        motion = seed_motion_limits(path, traj.segments, fps)
+        joints_made: list[str] = []
 
-        def transition(a: int, b: int, keep_a: bool, keep_b: bool) -> None:
-            s = min_jerk(transition_frames(path[a], path[b], traj.fps, self.params))
-            s = s[(0 if keep_a else 1):(len(s) if keep_b else len(s) - 1)]
-            pieces.append((interpolate(path[a], path[b], s),
-                           traj.joints[a] + s[:, None] * (traj.joints[b] - traj.joints[a]),
+        def ending(seg_start: int, frame: int) -> _Boundary:    # the motion arriving at frame
+            return _Boundary(path, range(max(seg_start, frame - k + 1), frame + 1), fps, at_end=True)
+
+        def starting(frame: int, seg_end: int) -> _Boundary:    # the motion leaving frame
+            return _Boundary(path, range(frame, min(seg_end, frame + k)), fps, at_end=False)
+
+        def bridge(a: int, b: int, start: _Boundary, end: _Boundary, keep_a: bool, keep_b: bool) -> None:
+            poses, joint = transition(start, end, fps, self.params, motion)
+            joints_made.append(joint)
+            s = min_jerk(len(poses))
+            cut = slice(0 if keep_a else 1, len(poses) if keep_b else len(poses) - 1)
+            s, poses = s[cut], poses[cut]
+            pieces.append((poses, traj.joints[a] + s[:, None] * (traj.joints[b] - traj.joints[a]),
                            traj.gripper[a] + s * (traj.gripper[b] - traj.gripper[a]), None))
 
+        def seg_of(frame: int) -> Segment:
+            return next(seg for seg in traj.segments if seg.start <= frame < seg.end)
+
         if objects[0].start > 0:
-            transition(0, objects[0].start, True, False)
+            first = seg_of(0)
+            bridge(0, objects[0].start, starting(0, first.end), starting(objects[0].start, objects[0].end),
+                   True, False)
         for i, seg in enumerate(objects):
             if i > 0:
-                transition(objects[i - 1].end - 1, seg.start, False, False)
+                prev = objects[i - 1]
+                bridge(prev.end - 1, seg.start, ending(prev.start, prev.end - 1),
+                       starting(seg.start, seg.end), False, False)
             pieces.append((path[seg.start:seg.end], traj.joints[seg.start:seg.end],
                            traj.gripper[seg.start:seg.end], seg))
         if objects[-1].end - 1 < last:
-            transition(objects[-1].end - 1, last, False, True)
+            final = seg_of(last)
+            bridge(objects[-1].end - 1, last, ending(objects[-1].start, objects[-1].end - 1),
+                   ending(final.start, last), False, True)
 
         paths, joints, grip, new_segs, keys = [], [], [], [], []
         cursor = 0
@@ -100,6 +256,9 @@ class Stitch:
             joints.append(piece_joints)
             grip.append(piece_grip)
             cursor += n
+        params = {**self.params.model_dump(),
+                  "seed_motion": {"acceleration_p99": round(motion[0], 4), "jerk_p99": round(motion[1], 4)},
+                  "junctions": joints_made}
         return traj.replace(joints=np.concatenate(joints), gripper=np.concatenate(grip),
                             ee_path=np.concatenate(paths), segments=new_segs, key_states=keys,
-                            provenance=traj.with_step(self.name, self.params.model_dump()))
+                            provenance=traj.with_step(self.name, params))

@@ -34,7 +34,7 @@ from ..errors import AnchorDreamError
 from ..expand.base import ExpandContext
 from ..plugins import get_manager
 from ..trajectory import Trajectory, save_trajectories
-from .seeds import read_seeds
+from .seeds import read_seeds_report
 
 TRAJECTORIES = "trajectories"
 STAGE = "expand"
@@ -45,9 +45,13 @@ PLOT = "paths.png"
 ADVICE = {
     "ik_error": "reduce perturb_keystates.range (objects moved out of reach) or raise ik.max_joint_step",
     "joint_limits": "reduce perturb_keystates.range or .yaw",
-    "velocity_limits": "lower stitch.max_speed / max_turn_rate, or time_rescale to a speed below 1",
+    "velocity_limits": "add the retime operator after ik, or lower stitch.max_speed / max_turn_rate",
     "acceleration_limits": "lower stitch.max_speed or raise feasibility.max_acceleration",
     "discontinuity": "add stitch after perturb_keystates / recombine",
+    "tcp_acceleration": "add stitch (junctions) and retime, or raise feasibility.max_tcp_acceleration",
+    "tcp_jerk": "add stitch (junctions), or raise feasibility.max_tcp_jerk for noisy seeds",
+    "gripper_range": "check the reader's gripper mapping (seed.params) against the embodiment's max opening",
+    "gripper_rate": "raise feasibility.max_gripper_speed if the gripper is that fast",
     "self_collision": "reduce perturb_keystates.range or .yaw",
     "table_collision": "check the seed's grasp height and feasibility.table_height",
 }
@@ -112,7 +116,7 @@ def run_job(job: ExpandJob) -> dict[str, Any]:
             suffix = f"-{j}" if len(out) > 1 else ""
             accepted.append(traj.replace(id=f"{seed.id}-x{k:03d}{suffix}", provenance=prov))
     return {"seed": seed.id, "generated": job.per_seed, "accepted": accepted,
-            "rejected": dict(context.rejections), "notes": context.notes,
+            "rejected": dict(context.rejections), "notes": context.notes, "counts": dict(context.counts),
             "timings": dict(context.timings)}
 
 
@@ -127,7 +131,7 @@ def expand(run) -> dict[str, Any]:
     names = [n for n, _ in specs]
     emb = run.embodiment
     ops = build_operators(specs)  # validates every operator's parameters before any work
-    seeds = read_seeds(run)
+    seeds, cleaning = read_seeds_report(run)
 
     # operators up to the last `segment` prepare each seed once, here
     split = len(names) - names[::-1].index("segment") if "segment" in names else 0
@@ -143,10 +147,13 @@ def expand(run) -> dict[str, Any]:
     accepted = [t for r in results for t in r["accepted"]]
     rejected: Counter = Counter()
     timings: Counter = Counter()
+    counts: Counter = Counter()
     for r in results:
         rejected.update(r["rejected"])
         timings.update(r["timings"])
-    notes = list(dict.fromkeys([*prep.notes, *(n for r in results for n in r["notes"])]))
+        counts.update(r["counts"])
+    notes = list(dict.fromkeys([*(f"seed {s.id} left out on read: {s.rejected}" for s in cleaning.seeds
+                                  if s.rejected), *prep.notes, *(n for r in results for n in r["notes"])]))
     generated = sum(r["generated"] for r in results)
     report = {
         "task": manifest.name, "embodiment": emb.name, "seed_source": str(manifest.seed.path),
@@ -154,9 +161,11 @@ def expand(run) -> dict[str, Any]:
         "operators": [{"name": n, "params": p} for n, p in specs],
         "generated": generated, "accepted": len(accepted),
         "rejected": dict(sorted(rejected.items())),
+        "counts": {k: round(v, 3) for k, v in sorted(counts.items())},
         "seeds": [{"id": r["seed"], "generated": r["generated"], "accepted": len(r["accepted"]),
                    "rejected": dict(sorted(r["rejected"].items()))} for r in results],
         "notes": notes,
+        "seed_cleaning": cleaning.to_json(),
         "seconds": {"total": round(time.perf_counter() - started, 3),
                     "operators (summed over workers)": {k: round(v, 3) for k, v in sorted(timings.items())},
                     "workers": getattr(executor, "workers", 1)},

@@ -2,8 +2,9 @@
 
 The manifest's ``dataset_reader`` reads ``seed.path`` (only ``seed.episodes`` when given).
 Every seed is then labelled with the run's embodiment (a reader knows the dataset, not which
-robot model the user renders it with) and given its task text: the dataset's own, else
-``seed.task``, else ``task``.
+robot model the user renders it with), given its task text (the dataset's own, else
+``seed.task``, else ``task``) and cleaned (:mod:`.cleaning`: repeated frames, outliers,
+readings a hair past a limit); a seed that cannot be cleaned is left out with its reason.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 from ..errors import AnchorDreamError
 from ..plugins import get_manager
 from ..trajectory import Trajectory
+from .cleaning import CleaningReport, clean_seeds
 
 
 def seed_reader(run) -> Any:
@@ -33,7 +35,13 @@ def seed_reader(run) -> Any:
 
 
 def read_seeds(run) -> list[Trajectory]:
-    """The seed trajectories of ``run``, checked against its embodiment."""
+    """The seed trajectories of ``run``, checked against its embodiment and cleaned."""
+    return read_seeds_report(run)[0]
+
+
+def read_seeds_report(run) -> tuple[list[Trajectory], CleaningReport]:
+    """The seeds as :func:`read_seeds` gives them, and what cleaning did (which seeds it kept,
+    in read order, and why it left any out). Every seed left out: a one-line error."""
     m = run.manifest
     episodes = m.seed.episodes
     seeds = list(seed_reader(run).read(m.seed.path, episodes))
@@ -54,7 +62,13 @@ def read_seeds(run) -> list[Trajectory]:
             f"{robot.name} has {robot.dof} ({', '.join(robot.joint_names)}); map the arm joints in "
             "seed.params.joints")
     task = m.seed.task or m.task or ""
-    return [t.replace(embodiment=robot.name, task=t.task or task) for t in seeds]
+    seeds = [t.replace(embodiment=robot.name, task=t.task or task) for t in seeds]
+    kept, report = clean_seeds(seeds, robot, m.seed.cleaning)
+    if not kept:
+        reasons = "; ".join(f"{s.id}: {s.rejected}" for s in report.seeds[:3])
+        more = f" (and {len(seeds) - 3} more)" if len(seeds) > 3 else ""
+        raise AnchorDreamError(f"every seed demo was rejected on read: {reasons}{more}")
+    return kept, report
 
 
 def read_seed_videos(run, cameras: list[str]) -> list[dict[str, np.ndarray]]:

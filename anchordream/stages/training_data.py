@@ -19,7 +19,7 @@ from ..errors import AnchorDreamError
 from ..generation import trajectory_features
 from ..plugins import get_manager
 from ..tiling import tile
-from .seeds import read_seed_videos, read_seeds
+from .seeds import read_seed_videos, read_seeds_report
 
 
 @dataclass
@@ -49,8 +49,9 @@ def scaled_camera(camera: CameraSpec, height: int, width: int) -> CameraSpec:
 def training_pairs(run) -> list[TrainingEpisode]:
     """Every seed episode of ``run`` as a (real, render) pair, tiled alike."""
     m = run.manifest
-    seeds = read_seeds(run)
+    seeds, cleaning = read_seeds_report(run)
     videos = read_seed_videos(run, [c.name for c in run.cameras])
+    videos = [videos[i] for i in cleaning.kept]   # the seeds cleaning left out have no pair
     renderer = get_manager().create("renderer", m.render.renderer, run.embodiment, **m.render.params)
     out = []
     try:

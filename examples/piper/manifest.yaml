@@ -34,6 +34,7 @@ expand:
       params: {choose: nearest}
     - name: stitch
     - name: ik
+    - name: retime
     - name: feasibility
 render:
   renderer: mujoco
