@@ -3,9 +3,11 @@
 Figures on the TCP path (metres, seconds, the robot base frame), as the expansion benchmark
 and the tests read them:
 
-- :func:`held_drag`: horizontal TCP travel while an object is held (from its grasp to its
-  release) and the TCP is within ``height`` of its grasp height: a held object dragged along
-  the table. A seed that lifts before it carries gives about zero.
+- :func:`held_drag`: how far the TCP moves horizontally while an object is held and the TCP
+  is still (after the grasp) or again (before the release) within ``height`` of the grasp's
+  height: a held object dragged along the table. The farthest distance from the grasp (or
+  release) point, not the path length, which would add up the sensor noise of every frame.
+  A seed that lifts before it carries gives about zero.
 - :func:`release_slide`: the same after a release, until the open gripper has risen.
 - :func:`junction_velocity_change`: the largest frame-to-frame change of the TCP velocity
   vector at the frames around segment boundaries (a stop-and-go junction shows here).
@@ -25,10 +27,15 @@ def tcp_positions(embodiment, traj: Trajectory) -> np.ndarray:
     return np.asarray(embodiment.fk(traj.joints, frame="tcp"))[:, :3, 3]
 
 
-def _travel_below(tcp: np.ndarray, frames: range, height: float, z0: float) -> float:
-    inside = [t for t in frames if tcp[t, 2] < z0 + height]
-    steps = [np.hypot(*(tcp[b, :2] - tcp[a, :2])) for a, b in zip(inside, inside[1:]) if b == a + 1]
-    return float(sum(steps))
+def _away_while_low(tcp: np.ndarray, frames: range, height: float, z0: float, origin: np.ndarray) -> float:
+    """The farthest horizontal distance from ``origin`` over the run of ``frames`` that stays
+    below ``z0 + height`` (the run ends at the first frame above)."""
+    farthest = 0.0
+    for t in frames:
+        if tcp[t, 2] >= z0 + height:
+            break
+        farthest = max(farthest, float(np.hypot(*(tcp[t, :2] - origin))))
+    return farthest
 
 
 def _events(traj: Trajectory) -> list[tuple[int, str]]:
@@ -36,26 +43,24 @@ def _events(traj: Trajectory) -> list[tuple[int, str]]:
 
 
 def held_drag(traj: Trajectory, tcp: np.ndarray, height: float = 0.03) -> float:
-    """Metres of horizontal TCP travel while holding, within ``height`` of the grasp height."""
+    """Metres the TCP moves horizontally while holding, within ``height`` of the grasp height:
+    from the grasp until it rises, and (backwards) from the release until it was last above."""
     events, total = _events(traj), 0.0
     for i, (frame, name) in enumerate(events):
         if name != "grasp":
             continue
         end = next((f for f, n in events[i + 1:] if n == "release"), len(tcp) - 1)
-        total += _travel_below(tcp, range(frame, end + 1), height, tcp[frame, 2])
+        z = tcp[frame, 2]
+        total += _away_while_low(tcp, range(frame, end + 1), height, z, tcp[frame, :2])
+        if end < len(tcp) - 1 or any(n == "release" for _, n in events[i + 1:]):
+            total += _away_while_low(tcp, range(end, frame - 1, -1), height, z, tcp[end, :2])
     return total
 
 
 def release_slide(traj: Trajectory, tcp: np.ndarray, height: float = 0.03) -> float:
-    """Metres of horizontal TCP travel after a release until the TCP rises ``height`` above it."""
-    total = 0.0
-    for frame, name in _events(traj):
-        if name != "release":
-            continue
-        risen = np.flatnonzero(tcp[frame:, 2] >= tcp[frame, 2] + height)
-        end = frame + (int(risen[0]) if len(risen) else len(tcp) - 1 - frame)
-        total += _travel_below(tcp, range(frame, end + 1), height, tcp[frame, 2])
-    return total
+    """Metres the TCP moves horizontally after a release until it rises ``height`` above it."""
+    return sum(_away_while_low(tcp, range(frame, len(tcp)), height, tcp[frame, 2], tcp[frame, :2])
+               for frame, name in _events(traj) if name == "release")
 
 
 def velocity_changes(tcp: np.ndarray, fps: float) -> np.ndarray:

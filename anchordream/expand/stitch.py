@@ -1,11 +1,10 @@
 """``stitch``: rebuild the free-space transitions between (moved) object segments.
 
 Each free segment becomes a new motion from the pose where the previous segment ends to the
-pose where the next one starts, continuous there in position, velocity and acceleration:
-the minimum-jerk motion between the two boundary states (a quintic in position and in the
-rotation vector relative to the start pose), whose velocity and acceleration are those of
-the adjacent segments (a quadratic fitted on ``boundary_frames`` of them, which the seed's
-sensor noise does not throw off). A junction is then as smooth as the seed's own motion: a
+pose where the next one starts, continuous there in position, velocity and acceleration
+(:func:`profile`: quintics in position and in the rotation vector relative to the start
+pose), whose velocity and acceleration are those of the adjacent segments (a quadratic
+fitted on ``boundary_frames`` of them, which the seed's sensor noise does not throw off). A junction is then as smooth as the seed's own motion: a
 seed moving through the junction keeps moving.
 
 A transition takes the fewest frames that keep its peak TCP speed within ``max_speed``, its
@@ -14,8 +13,8 @@ and ``max_jerk`` (by default the seed's own 99th percentiles, measured on its sm
 inside its segments) and its path within ``max_overshoot`` of the box of its two ends, and
 lasts at least ``min_duration``; a boundary already faster than a bound raises that bound
 to it. When no duration fits, the boundary accelerations are left out (C1), then the
-boundary velocities too (C0, the old stop at the junction); the trajectory's provenance
-lists which each junction got. The first free segment starts at the seed's first pose and
+boundary velocities are carried on only in part or not at all (C0, at worst the old stop
+at the junction); the trajectory's provenance lists which each junction got. The first free segment starts at the seed's first pose and
 the last one ends at its last pose, so every expanded trajectory starts and ends where its
 seed did. The warm-start joints and the gripper are interpolated with a min-jerk profile.
 
@@ -51,7 +50,7 @@ class StitchParams(BaseModel):
     min_duration: float = Field(0.3, ge=0, description="shortest transition, seconds")
     max_duration: float = Field(10.0, gt=0, description="longest transition, seconds")
     max_overshoot: float = Field(0.03, gt=0, description="metres a transition may swing out of "
-                                 "the box of its two ends (a third of it downwards)")
+                                 "the box of its two ends (a third of it downwards, three times upwards)")
     boundary_frames: int = Field(5, ge=2, description="frames of a segment its boundary velocity "
                                  "and acceleration are fitted on")
 
@@ -90,6 +89,34 @@ class _Boundary:
         self.w, self.alpha = boundary_state(rotvecs, fps, at_end)
 
 
+#: seconds over which a boundary acceleration is eased out (C2 junctions)
+EASE = 0.2
+
+
+def profile(x0: np.ndarray, v0: np.ndarray, a0: np.ndarray, x1: np.ndarray, v1: np.ndarray,
+            a1: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
+    """(len(t), d): from state (x0, v0, a0) to (x1, v1, a1) in ``T`` seconds, continuous in
+    position, velocity and acceleration. The boundary accelerations are eased out over at most
+    ``EASE`` seconds at each end (short quintics to the boundary velocity with no acceleration),
+    and a quintic with zero boundary accelerations joins the two: one quintic through the same
+    boundary values would carry the accelerations over the whole move and, on a long one,
+    swing far out of its way."""
+    if not (a0.any() or a1.any()):
+        return quintic(x0, v0, a0, x1, v1, a1, T, t)
+    ease = min(EASE, T / 4)
+    va, vb = v0 + a0 * ease / 2, v1 - a1 * ease / 2
+    xa = x0 + v0 * ease + a0 * ease ** 2 / 3
+    xb = x1 - v1 * ease + a1 * ease ** 2 / 3
+    zero = np.zeros_like(a0)
+    out = np.empty((len(t), len(x0)))
+    head, tail = t <= ease, t >= T - ease
+    middle = ~head & ~tail
+    out[head] = quintic(x0, v0, a0, xa, va, zero, ease, t[head])
+    out[middle] = quintic(xa, va, zero, xb, vb, zero, T - 2 * ease, t[middle] - ease)
+    out[tail] = quintic(xb, vb, zero, x1, v1, a1, ease, t[tail] - (T - ease))
+    return out
+
+
 def _fits(n: int, start: _Boundary, end: _Boundary, r1: np.ndarray, jlog: np.ndarray, fps: float,
           bounds: tuple[float, ...], box: tuple[np.ndarray, np.ndarray],
           keep: tuple[float, float]) -> tuple[float, np.ndarray, np.ndarray]:
@@ -98,8 +125,8 @@ def _fits(n: int, start: _Boundary, end: _Boundary, r1: np.ndarray, jlog: np.nda
     from rest)."""
     T, t = n / fps, np.arange(n + 1) / fps
     kv, ka = keep
-    xyz = quintic(start.pose[:3, 3], kv * start.v, ka * start.a, end.pose[:3, 3], kv * end.v, ka * end.a, T, t)
-    rot = quintic(np.zeros(3), kv * start.w, ka * start.alpha, r1, kv * jlog @ end.w, ka * jlog @ end.alpha, T, t)
+    xyz = profile(start.pose[:3, 3], kv * start.v, ka * start.a, end.pose[:3, 3], kv * end.v, ka * end.a, T, t)
+    rot = profile(np.zeros(3), kv * start.w, ka * start.alpha, r1, kv * jlog @ end.w, ka * jlog @ end.alpha, T, t)
     speed, acc, jerk, turn = bounds
     lo, hi = box
     outside = max(0.0, float((lo - xyz).max()), float((xyz - hi).max()))
@@ -143,9 +170,10 @@ def transition(start: _Boundary, end: _Boundary, fps: float, p: StitchParams,
                motion: tuple[float, float]) -> tuple[np.ndarray, str]:
     """(n+1, 4, 4) poses of the transition from ``start`` to ``end``, both included, and how
     its ends join: "C2" (position, velocity and acceleration continuous); "C1" (the boundary
-    accelerations left out: no C2 transition kept within the bounds); "C0" (from rest to rest,
-    the last resort: the boundary motion could not be carried on within the bounds, e.g. a
-    fast lift with no room above it); "bounds exceeded" (the closest to the bounds, when not
+    accelerations left out: no C2 transition kept within the bounds); "C0" (the boundary
+    velocities carried on at a half, a quarter, else from rest to rest, the last resort: the
+    boundary motion could not be carried on within the bounds, e.g. a fast lift with no room
+    above it); "bounds exceeded" (the closest to the bounds, when not
     even that fits)."""
     r1 = pin.log3(start.pose[:3, :3].T @ end.pose[:3, :3])
     jlog = pin.Jlog3(pin.exp3(r1))
@@ -158,14 +186,16 @@ def transition(start: _Boundary, end: _Boundary, fps: float, p: StitchParams,
               p.max_jerk or jerk, bound(p.max_turn_rate, start.w, end.w))
     a, b = start.pose[:3, 3], end.pose[:3, 3]
     # the path stays in the box of its two ends, give or take max_overshoot (a third of it
-    # downwards, where the table is; twice upwards, where a lift carries on)
+    # downwards, where the table is; three times upwards, where a lift carries on)
     o = p.max_overshoot
-    box = (np.minimum(a, b) - [o, o, o / 3], np.maximum(a, b) + [o, o, 2 * o])
+    box = (np.minimum(a, b) - [o, o, o / 3], np.maximum(a, b) + [o, o, 3 * o])
     dist = float(np.linalg.norm(b - a))
     lo = max(1, math.ceil(fps * max(p.min_duration, dist / bounds[0], np.linalg.norm(r1) / bounds[3])))
     hi = max(lo, math.ceil(fps * p.max_duration))
     result, joint = None, "C2"
-    for keep, joint in (((1.0, 1.0), "C2"), ((1.0, 0.0), "C1"), ((0.0, 0.0), "C0")):
+    # C0: the boundary velocity carried on in part (a smaller jump at the junction), else not
+    for keep, joint in (((1.0, 1.0), "C2"), ((1.0, 0.0), "C1"), ((0.5, 0.0), "C0"), ((0.25, 0.0), "C0"),
+                        ((0.0, 0.0), "C0")):
         found = _fewest_frames(lambda n: _fits(n, start, end, r1, jlog, fps, bounds, box, keep), lo, hi)
         if result is None or found[0] < result[0]:
             result = found

@@ -313,11 +313,16 @@ class Kinematics:
                       max_joint_step: float | np.ndarray = 0.5, pos_weight: float = 1.0,
                       rot_weight: float | Sequence[float] = 1.0, pos_tol: float = 1e-4, rot_tol: float = 1e-3,
                       max_iters: int = 60, canonical_seeds: bool = True, restarts: int = 8,
-                      seed: int = 0, rot_axes: str | None = None) -> TrajectoryIKResult:
+                      seed: int = 0, rot_axes: str | None = None,
+                      posture_gain: float = 0.2) -> TrajectoryIKResult:
         """Follow ``poses`` (T, 4, 4); each waypoint is warm-started from the last two.
 
         Only the first waypoint may use canonical seeds and random restarts; afterwards a step larger than
         ``max_joint_step`` (rad, scalar or per joint) is a branch flip and fails the trajectory.
+        On an arm with joints to spare (Panda: 7 for a 6-D pose) each solution is also pulled,
+        within the null space of the task, a fraction ``posture_gain`` of the way back towards
+        the first waypoint's configuration: the warm start's extrapolation otherwise carries
+        the self-motion on, and over a few seconds the elbow drifts into a joint limit.
         """
         fid = self.frame_id(frame)
         w = task_weights(pos_weight, rot_weight, self.name)
@@ -336,6 +341,8 @@ class Kinematics:
         out[0] = first.q
         total = first.iterations
         step_bound = np.broadcast_to(np.asarray(max_joint_step, dtype=float), (self.n,))
+        task = w > 0
+        redundant = posture_gain > 0 and axes_fid is None and self.n > int(task.sum())
         for k in range(1, n_steps):
             # constant-velocity extrapolation: the next solution is usually closer to it
             guess = out[k - 1] if k == 1 else 2 * out[k - 1] - out[k - 2]
@@ -347,6 +354,10 @@ class Kinematics:
                 q, pe, re, its, ok = self._solve(target, out[k - 1], fid, w, pos_tol, rot_tol, max_iters, axes_fid)
                 total += its
                 pos_err[k], rot_err[k] = pe, re
+            if ok and redundant:
+                q, its = self._towards_posture(q, out[0], target, fid, w, task, posture_gain, pos_tol,
+                                               rot_tol, max_iters)
+                total += its
             if not ok:
                 return TrajectoryIKResult(
                     None, False, f"{self.name}: waypoint {k}: IK did not converge "
@@ -361,6 +372,19 @@ class Kinematics:
                     "change it", k, pos_err, rot_err, total)
             out[k] = q
         return TrajectoryIKResult(out, True, "ok", None, pos_err, rot_err, total)
+
+    def _towards_posture(self, q: np.ndarray, q_ref: np.ndarray, target: pin.SE3, fid: int, w: np.ndarray,
+                         task: np.ndarray, gain: float, pos_tol: float, rot_tol: float,
+                         max_iters: int) -> tuple[np.ndarray, int]:
+        """``q`` moved ``gain`` of the way to ``q_ref`` in the null space of the task's Jacobian,
+        then solved again onto the target (a step or two); ``q`` itself if that fails."""
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        J = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL)[task]
+        null = np.eye(self.n) - np.linalg.pinv(J) @ J
+        moved = np.minimum(np.maximum(q + null @ (gain * (q_ref - q)), self.lower), self.upper)
+        q2, _, _, its, ok = self._solve(target, moved, fid, w, pos_tol, rot_tol, max_iters)
+        return (q2, its) if ok else (q, its)
 
     def reachable(self, T: np.ndarray, q_home: np.ndarray, frame: str, *, restarts: int = 16,
                   seed: int = 0, **options) -> IKResult:
