@@ -29,6 +29,9 @@ import numpy as np
 
 from ..trajectory import Trajectory
 
+#: datasets store float32: 0.07 reads back as 0.07000000029. Clamped, but not counted
+FLOAT32_ULP = 1e-6
+
 
 @dataclass
 class SeedCleaning:
@@ -147,7 +150,7 @@ def clean_seed(traj: Trajectory, embodiment, settings) -> tuple[Trajectory | Non
                            f"{settings.limit_tolerance}); check the reader's joint units and signs "
                            "or raise seed.cleaning.limit_tolerance")
         return None, report
-    report.clamped_joints = int((worst > 0).sum())
+    report.clamped_joints = int((worst > FLOAT32_ULP).sum())
     joints = np.clip(joints, lower, upper)
 
     top = embodiment.max_opening
@@ -162,9 +165,9 @@ def clean_seed(traj: Trajectory, embodiment, settings) -> tuple[Trajectory | Non
         report.rejected = (f"gripper opening {gripper[t]:.4g} at frame {t} is outside [0, {top}] m "
                            f"(tolerance {settings.gripper_tolerance}){hint}")
         return None, report
-    report.clamped_gripper = int(((low_out > 0) | (high_out > 0)).sum())
+    report.clamped_gripper = int(((low_out > FLOAT32_ULP) | (high_out > FLOAT32_ULP)).sum())
     gripper = np.clip(gripper, 0.0, top)
-    if not report.changed():
+    if np.array_equal(joints, traj.joints) and np.array_equal(gripper, traj.gripper):
         return traj, report
     return traj.replace(joints=joints, gripper=gripper), report
 
