@@ -167,7 +167,7 @@ def _fewest_frames(evaluate, lo: int, hi: int):
 
 
 def transition(start: _Boundary, end: _Boundary, fps: float, p: StitchParams,
-               motion: tuple[float, float]) -> tuple[np.ndarray, str]:
+               motion: tuple[float, float], reachable=None) -> tuple[np.ndarray, str]:
     """(n+1, 4, 4) poses of the transition from ``start`` to ``end``, both included, and how
     its ends join: "C2" (position, velocity and acceleration continuous); "C1" (the boundary
     accelerations left out: no C2 transition kept within the bounds); "C0" (the boundary
@@ -192,20 +192,27 @@ def transition(start: _Boundary, end: _Boundary, fps: float, p: StitchParams,
     dist = float(np.linalg.norm(b - a))
     lo = max(1, math.ceil(fps * max(p.min_duration, dist / bounds[0], np.linalg.norm(r1) / bounds[3])))
     hi = max(lo, math.ceil(fps * p.max_duration))
+    def poses_of(xyz: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        poses = np.tile(np.eye(4), (len(xyz), 1, 1))
+        poses[:, :3, 3] = xyz
+        poses[:, :3, :3] = [start.pose[:3, :3] @ pin.exp3(r) for r in rot]
+        poses[0], poses[-1] = start.pose, end.pose
+        return poses
+
     result, joint = None, "C2"
     # C0: the boundary velocity carried on in part (a smaller jump at the junction), else not
     for keep, joint in (((1.0, 1.0), "C2"), ((1.0, 0.0), "C1"), ((0.5, 0.0), "C0"), ((0.25, 0.0), "C0"),
                         ((0.0, 0.0), "C0")):
         found = _fewest_frames(lambda n: _fits(n, start, end, r1, jlog, fps, bounds, box, keep), lo, hi)
+        if found[0] <= 1.0:
+            poses = poses_of(found[2], found[3])
+            if keep == (0.0, 0.0) or reachable is None or reachable(poses):
+                return poses, joint
+            continue   # carrying the boundary motion on leaves the robot's reach: carry on less
         if result is None or found[0] < result[0]:
             result = found
-        if found[0] <= 1.0:
-            break
     worst, n, xyz, rot = result
-    poses = np.tile(np.eye(4), (n + 1, 1, 1))
-    poses[:, :3, 3] = xyz
-    poses[:, :3, :3] = [start.pose[:3, :3] @ pin.exp3(r) for r in rot]
-    poses[0], poses[-1] = start.pose, end.pose
+    poses = poses_of(xyz, rot)
     return poses, joint if worst <= 1.0 else "bounds exceeded"
 
 
@@ -234,6 +241,7 @@ class Stitch:
         last, fps, k = len(traj) - 1, traj.fps, self.params.boundary_frames
         motion = seed_motion_limits(path, traj.segments, fps)
         joints_made: list[str] = []
+        emb, warm = context.embodiment, None
 
         def ending(seg_start: int, frame: int) -> _Boundary:    # the motion arriving at frame
             return _Boundary(path, range(max(seg_start, frame - k + 1), frame + 1), fps, at_end=True)
@@ -241,8 +249,19 @@ class Stitch:
         def starting(frame: int, seg_end: int) -> _Boundary:    # the motion leaving frame
             return _Boundary(path, range(frame, min(seg_end, frame + k)), fps, at_end=False)
 
+        def reachable(poses: np.ndarray) -> bool:
+            # trajectory IK along the candidate (from the seed's joints there, as the ik operator
+            # will): a transition that carries its boundary motion on can leave the workspace
+            # (PiPER's wrist cannot hold a grasp orientation higher up)
+            # (every third pose: the workspace's edge is no sharper than that)
+            sparse = poses[np.unique(np.r_[np.arange(0, len(poses), 3), len(poses) - 1])]
+            return emb is None or emb.ik_trajectory(sparse, q_seed=warm, frame="tcp", restarts=2,
+                                                    max_joint_step=1.5).success
+
         def bridge(a: int, b: int, start: _Boundary, end: _Boundary, keep_a: bool, keep_b: bool) -> None:
-            poses, joint = transition(start, end, fps, self.params, motion)
+            nonlocal warm
+            warm = np.clip(traj.joints[a], emb.lower, emb.upper) if emb is not None else None
+            poses, joint = transition(start, end, fps, self.params, motion, reachable)
             joints_made.append(joint)
             s = min_jerk(len(poses))
             cut = slice(0 if keep_a else 1, len(poses) if keep_b else len(poses) - 1)
