@@ -38,6 +38,9 @@ $(STAMP): pyproject.toml $(addsuffix pyproject.toml,$(DISTS)) scripts/build-pybu
 	@scripts/build-pybullet $(PY) $(WHEELHOUSE) > $(VENV)/pybullet-build.log 2>&1 & pid=$$!; \
 	$(PY) -m pip install --quiet -e ".[test]" $(addprefix -e ./,$(OTHER_DISTS)) || { kill $$pid; exit 1; }; \
 	wait $$pid || echo "warning: $$(tail -1 $(VENV)/pybullet-build.log); PyBullet renders stay 2-3x slower"
+	# robosuite without its pin mink==0.0.5 (numpy<2, against LeRobot's numpy>=2; mink serves only
+	# GR1's whole-body IK): plugins/robosuite/pyproject.toml lists robosuite's other requirements
+	$(PY) -m pip install --quiet --no-deps "robosuite==1.5.2"
 	$(PY) -m pip install --quiet --prefer-binary --find-links $(WHEELHOUSE) $(addprefix -e ./,$(PYBULLET_DISTS))
 	@$(PY) -c "import pybullet, sys; sys.exit(0 if pybullet.isNumpyEnabled() else 1)" 2>/dev/null \
 	  || echo "warning: pybullet has no numpy support; PyBullet renders stay 2-3x slower (see $(VENV)/pybullet-build.log)"
