@@ -123,7 +123,11 @@ def anchordream_register_executors(register):
     """Register executors that run the pipeline's independent jobs (processes, Ray, ...).
 
     Called when an executor is first looked up. ``factory(**params)`` must return an object
-    with ``map(fn, items, description)`` that returns results in the order of ``items``.
+    with ``map(fn, items, description)`` that returns results in the order of ``items``. It
+    may also offer ``map_with_state(factory, fn, items, description, on_result=None)``: each
+    worker builds ``factory()`` once (the generate stage's backbone) and runs ``fn(state,
+    item)``; ``on_result(i, result)`` is called in the calling process as each item finishes.
+    Without it the generate stage builds the backbone once in the calling process.
     """
 
 

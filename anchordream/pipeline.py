@@ -53,7 +53,7 @@ RECORD = "pipeline.json"
 STAGE_KINDS = {
     "expand": {"dataset_reader", "embodiment", "operator", "executor"},
     "render": {"dataset_reader", "embodiment", "renderer", "executor"},
-    "generate": {"dataset_reader", "embodiment", "backbone"},
+    "generate": {"dataset_reader", "embodiment", "backbone", "executor"},
     "write": {"dataset_reader", "embodiment", "dataset_writer"},
     "train": {"dataset_reader", "embodiment", "renderer", "backbone", "trainer"},
 }

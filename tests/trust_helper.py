@@ -54,7 +54,7 @@ def write_slowly(output: str) -> None:
     get_manager().register(SlowWriterPlugin(), name="slow-writer", distribution="tests")
     run = SimpleNamespace(out=Path(output), manifest=SimpleNamespace(output=SimpleNamespace(writer="slow", params={})),
                           embodiment=SimpleNamespace(name="toy"))
-    write.write(run, [SimpleNamespace(fps=10, id="t0", provenance={})], {}, replace_ours=True)
+    write.write(run, [SimpleNamespace(fps=10, id="t0", provenance={}, recording=None)], {}, replace_ours=True)
 
 
 def sleep_in_worker(job: tuple[str, int]) -> int:

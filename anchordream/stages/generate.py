@@ -2,10 +2,14 @@
 
 Each trajectory's render (``renders/<id>.mp4``, views tiled by the run's layout) is split
 into its views and given to the backbone with the run's prompt, the trajectory and the
-manifest's generation settings; the backbone is built once, with the run's embodiment (its
-FK gives the trajectory features). Outputs: ``generated/<id>.mp4`` (tiled like the render),
-``<id>.png`` (render | generated contact sheet) and ``index.json``, written after every
-video with the key it was made under, so an interrupted run resumes where it stopped.
+manifest's generation settings; the backbone is built once per worker, with the run's embodiment (its
+FK gives the trajectory features), through the manifest's executor
+(:func:`~anchordream.executors.map_with_state`: in this process for ``serial`` and, by
+default, ``process``; one model per Ray actor for ``ray``). Outputs: ``generated/<id>.mp4``
+(tiled like the render) and ``<id>.png`` (render | generated contact sheet), each written
+atomically by the worker, and ``index.json``, written here after every video with the key it
+was made under: the record of what is done, so an interrupted run resumes where it stopped,
+and a job run twice (a retried task, a restarted worker) rewrites the same files.
 
 A video's key is its render's key (the trajectory and the render settings), the backbone's
 settings (section, plugin version, the contents of the model and adapter folders) and the
@@ -17,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,10 +29,10 @@ import numpy as np
 
 from .. import atomic
 from ..errors import AnchorDreamError
+from ..executors import map_with_state
 from ..fingerprints import ContentHashes, digest
 from ..generation import GenerationSettings
 from ..plugins import get_manager
-from ..progress import progress_bar
 from ..tiling import tile, untile
 from ..trajectory import Trajectory
 from ..video import contact_sheet, read_video, write_video
@@ -38,8 +43,53 @@ INDEX = "index.json"
 
 
 def build_backbone(run) -> Any:
-    m = run.manifest
-    return get_manager().create("backbone", m.backbone.name, run.embodiment, **m.backbone_params())
+    return BackboneFactory.of(run)()
+
+
+@dataclass
+class BackboneFactory:
+    """Builds the run's backbone in whichever worker calls it (picklable)."""
+
+    name: str
+    embodiment: Any
+    params: dict[str, Any]
+
+    @classmethod
+    def of(cls, run) -> BackboneFactory:
+        m = run.manifest
+        return cls(m.backbone.name, run.embodiment, m.backbone_params())
+
+    def __call__(self) -> Any:
+        return get_manager().create("backbone", self.name, self.embodiment, **self.params)
+
+
+@dataclass
+class GenerateJob:
+    """Everything a worker needs to generate one trajectory's video (picklable)."""
+
+    trajectory: Trajectory
+    render_path: Path
+    out_dir: Path
+    layout: Any
+    settings: GenerationSettings
+    prompt: str
+    key: str
+
+
+def generate_job(backbone, job: GenerateJob) -> dict[str, Any]:
+    """Generate one video and its contact sheet (each written atomically); returns its index entry."""
+    traj, layout = job.trajectory, job.layout
+    render, _ = read_video(job.render_path)
+    if render.shape[1:3] != layout.frame_shape:
+        raise AnchorDreamError(
+            f"{job.render_path} is {render.shape[2]}x{render.shape[1]} but the cameras tile to "
+            f"{layout.frame_shape[1]}x{layout.frame_shape[0]}; re-run the render stage")
+    result = backbone.generate(untile(render, layout), job.prompt, traj, job.settings)
+    video = tile(result.views, layout)
+    write_video(job.out_dir / f"{traj.id}.mp4", video, traj.fps)
+    contact_sheet(np.concatenate([render, video], axis=2), job.out_dir / f"{traj.id}.png",
+                  columns=3, max_frames=6, title=f"{traj.id}: render | generated")
+    return {"id": traj.id, "key": job.key, "frames": len(video), "prompt": job.prompt}
 
 
 def generation_settings(run) -> GenerationSettings:
@@ -85,24 +135,17 @@ def generate(run, trajectories: list[Trajectory], hashes: ContentHashes, force: 
     atomic.write_json(index_path, index)
     todo = [t for t in trajectories
             if index.get(t.id, {}).get("key") != keys[t.id] or not (out_dir / f"{t.id}.mp4").is_file()]
-    layout = run.layout
     base = generation_settings(run)
-    backbone = build_backbone(run) if todo else None
-    with progress_bar("generating", total=len(todo)) as advance:
-        for traj in todo:
-            render_path = run.out / RENDERS / f"{traj.id}.mp4"
-            render, _ = read_video(render_path)
-            if render.shape[1:3] != layout.frame_shape:
-                raise AnchorDreamError(
-                    f"{render_path} is {render.shape[2]}x{render.shape[1]} but the cameras tile to "
-                    f"{layout.frame_shape[1]}x{layout.frame_shape[0]}; re-run the render stage")
-            prompt = run.prompt(traj)
-            result = backbone.generate(untile(render, layout), prompt, traj, dataclasses.replace(base, fps=traj.fps))
-            video = tile(result.views, layout)
-            write_video(out_dir / f"{traj.id}.mp4", video, traj.fps)
-            contact_sheet(np.concatenate([render, video], axis=2), out_dir / f"{traj.id}.png",
-                          columns=3, max_frames=6, title=f"{traj.id}: render | generated")
-            index[traj.id] = {"key": keys[traj.id], "frames": len(video), "prompt": prompt}
-            atomic.write_json(index_path, index)  # after each video: an interrupted run resumes here
-            advance()
+    jobs = [GenerateJob(t, run.out / RENDERS / f"{t.id}.mp4", out_dir, run.layout,
+                        dataclasses.replace(base, fps=t.fps), run.prompt(t), keys[t.id]) for t in todo]
+
+    def record(i: int, entry: dict[str, Any]) -> None:
+        entry = dict(entry)
+        index[entry.pop("id")] = entry
+        atomic.write_json(index_path, index)  # after each video: an interrupted run resumes here
+
+    if jobs:
+        map_with_state(run.executor(), BackboneFactory.of(run), generate_job, jobs,
+                       description="generating", on_result=record)
+        atomic.remove_stale_temporaries(out_dir)  # what a killed worker left (the run holds the lock)
     return {"videos": len(trajectories), "generated_now": len(todo), "reused": len(trajectories) - len(todo)}

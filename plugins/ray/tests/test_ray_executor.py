@@ -1,0 +1,129 @@
+"""The ray executor on a local Ray of 2 CPUs: results in order, errors as the job raised them,
+the GPU check, and an actor killed in the middle of a job losing and duplicating nothing."""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from anchordream import atomic
+from anchordream.errors import AnchorDreamError
+
+
+@pytest.fixture(scope="module")
+def executor(local_ray):
+    from anchordream_ray.executor import RayExecutor
+    from ray import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import this test file
+    return RayExecutor(actors=1)
+
+
+def square(x: int) -> int:
+    return x * x
+
+
+def refuse(x: int) -> int:
+    if x == 2:
+        raise AnchorDreamError("item 2 is bad; fix it")
+    return x
+
+
+def test_map_returns_the_results_in_order_and_a_jobs_error_as_it_raised_it(executor):
+    assert executor.map(square, range(7), description="squares") == [x * x for x in range(7)]
+    assert executor.map(square, []) == []
+    with pytest.raises(AnchorDreamError, match=r"^item 2 is bad; fix it$"):
+        executor.map(refuse, range(4))
+
+
+def test_map_with_state_builds_the_state_once_per_actor(executor):
+    def job(state, x):
+        return state, x, os.getpid()
+
+    seen = []
+    results = executor.map_with_state(functools.partial(str, "model"), job, range(5),
+                                      on_result=lambda i, r: seen.append(i))
+    assert [(s, x) for s, x, _ in results] == [("model", x) for x in range(5)]
+    assert sorted(seen) == list(range(5)) and len({pid for _, _, pid in results}) == 1
+
+
+def test_asking_for_a_gpu_the_cluster_lacks_is_one_line(local_ray):
+    from anchordream_ray.executor import RayExecutor
+
+    with pytest.raises(AnchorDreamError) as error:
+        RayExecutor(num_gpus_per_actor=1).map_with_state(dict, lambda s, x: x, [1, 2])
+    assert "\n" not in str(error.value) and "num_gpus_per_actor: 0" in str(error.value)
+    with pytest.raises(AnchorDreamError, match="actors: 2 or fewer"):
+        RayExecutor(actors=3).map_with_state(dict, lambda s, x: x, [1, 2, 3])
+
+
+def slow_job(folder: str, item: int) -> int:
+    """Marks its start (item, worker pid), sleeps, then writes its output atomically."""
+    folder = Path(folder)
+    (folder / f"start-{item}-{os.getpid()}").touch()
+    time.sleep(3 if item == 1 else 0.2)
+    atomic.write_text(folder / f"out-{item}.txt", str(item))
+    return item * 10
+
+
+def test_an_actor_killed_in_the_middle_of_a_job_loses_and_duplicates_nothing(executor, local_ray, tmp_path):
+    ray = local_ray
+    done: list[int] = []
+    outcome: dict[str, object] = {}
+
+    def run() -> None:
+        try:
+            outcome["results"] = executor.map_with_state(functools.partial(str, str(tmp_path)), slow_job, range(4),
+                                                         on_result=lambda i, r: done.append(i))
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    deadline = time.monotonic() + 120
+    while not list(tmp_path.glob("start-1-*")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    (first_pid,) = [int(p.name.rsplit("-", 1)[1]) for p in tmp_path.glob("start-1-*")]
+    (name,) = [a["name"] for a in ray.util.list_named_actors(all_namespaces=True)
+               if a["name"].startswith(f"anchordream-{executor.run_id}-")]
+    ray.kill(ray.get_actor(name), no_restart=False)   # as a node or OOM kill would: Ray restarts it
+    thread.join(timeout=180)
+    assert not thread.is_alive() and "error" not in outcome, outcome.get("error")
+
+    assert outcome["results"] == [0, 10, 20, 30]
+    assert sorted(done) == [0, 1, 2, 3]               # each result recorded once
+    starts = sorted(p.name for p in tmp_path.glob("start-1-*"))
+    assert len(starts) == 2 and f"start-1-{first_pid}" in starts   # item 1 ran again, on the restarted actor
+    assert sorted(p.name for p in tmp_path.glob("out-*")) == [f"out-{i}.txt" for i in range(4)]
+    assert not [p for p in tmp_path.iterdir() if atomic.STALE.match(p.name)]
+
+
+def test_an_actor_that_cannot_come_back_is_one_line_saying_what_to_do(executor, local_ray, tmp_path):
+    ray = local_ray
+    outcome: dict[str, object] = {}
+
+    def run() -> None:
+        try:
+            outcome["results"] = executor.map_with_state(functools.partial(str, str(tmp_path)), slow_job, range(3),
+                                                         description="generating")
+        except BaseException as exc:  # noqa: BLE001 - checked below
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    deadline = time.monotonic() + 120
+    while not list(tmp_path.glob("start-1-*")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    (name,) = [a["name"] for a in ray.util.list_named_actors(all_namespaces=True)
+               if a["name"].startswith(f"anchordream-{executor.run_id}-")]
+    ray.kill(ray.get_actor(name), no_restart=True)
+    thread.join(timeout=120)
+    error = outcome.get("error")
+    assert isinstance(error, AnchorDreamError), outcome
+    assert "\n" not in str(error) and str(error).startswith("generating: a Ray worker died") and "run again" in str(error)
