@@ -14,7 +14,8 @@ The chain is the default one: segment -> perturb_keystates (+/-range, +/-0.3 rad
   max over the accepted trajectories (goal <= 5 mm), and the largest of the seeds'; slide:
   the same for the open gripper after a release, max;
 - junction: the largest frame-to-frame TCP velocity change at a segment boundary over the
-  seeds' own 99th percentile of that change (goal <= 1.5);
+  seeds' own 99th percentile of that change (goal <= 1.5), the largest over all accepted
+  trajectories and the 99th percentile of the per-trajectory largest;
 - jerk: the 99th percentile of TCP jerk over all accepted frames over the seeds' (goal <= 2);
 - velocity rejections left after retiming (goal 0), and what retiming changed.
 """
@@ -91,7 +92,8 @@ def measure(robot: str, style: str, span: float, args, tmp: Path) -> dict:
         "seed_drag": max(mq.held_drag(s, p) for s, p in zip(seeds, seed_tcp)),
         "drag_mean": float(np.mean(drag)), "drag_max": float(np.max(drag)),
         "slide": max((mq.release_slide(t, p) for t, p in zip(accepted, tcp)), default=np.nan),
-        "junction": float(np.max(junction)) / seed_change, "jerk": jerk / seed_jerk,
+        "junction": float(np.max(junction)) / seed_change,
+        "junction_p99": float(np.percentile(junction, 99)) / seed_change, "jerk": jerk / seed_jerk,
         "seed_cleaning": report.get("seed_cleaning", {}).get("summary", {}),
         "operators": report["seconds"]["operators (summed over workers)"],
     }
@@ -110,7 +112,7 @@ def main() -> None:
     print(f"{args.seeds} seeds x {args.per_seed} per configuration, {args.workers} workers, "
           f"{os.cpu_count()} CPUs")
     print(f"{'configuration':<24} {'wall s':>7} {'accepted':>9} {'drag mm mean/max':>17} "
-          f"{'seed drag':>9} {'slide mm':>8} {'junction':>8} {'jerk':>5}  rejected / retimed")
+          f"{'seed drag':>9} {'slide mm':>8} {'junction max/p99':>16} {'jerk':>5}  rejected / retimed")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for robot in args.robots:
@@ -121,7 +123,8 @@ def main() -> None:
                     share = 100 * r["accepted"] / max(r["generated"], 1)
                     print(f"{r['config']:<24} {r['wall']:7.1f} {share:8.1f}% "
                           f"{1000 * r['drag_mean']:8.2f}/{1000 * r['drag_max']:<8.2f} "
-                          f"{1000 * r['seed_drag']:9.2f} {1000 * r['slide']:8.2f} {r['junction']:8.2f} "
+                          f"{1000 * r['seed_drag']:9.2f} {1000 * r['slide']:8.2f} "
+                          f"{r['junction']:8.2f}/{r['junction_p99']:<7.2f} "
                           f"{r['jerk']:5.2f}  "
                           f"{r['rejected'] or 'none'} / {r['retime'] or 'nothing'}"
                           + (f"  seeds cleaned: {r['seed_cleaning']}" if r["seed_cleaning"] else ""),

@@ -176,7 +176,9 @@ def test_resume_with_other_settings_is_refused(task, capsys):
     ("bad_param", "train.params.checkpoint_evry"),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(task, capsys, case, message):
-    kwargs = {"unmapped": dict(cameras={}), "no_model": dict(model="missing_model"),
+    # the seed's only video is mapped to another camera name (an empty map would map every
+    # observation.images.<camera> feature to its own name)
+    kwargs = {"unmapped": dict(cameras={"front": "observation.images.top"}), "no_model": dict(model="missing_model"),
               "bad_param": dict(checkpoint_evry=3)}[case]
     path = write_manifest(task, f"{case}.yaml", output=f"bad_{case}", **kwargs)
     assert main(["train", str(path)]) == 2
