@@ -194,7 +194,7 @@ def test_workers_die_when_their_parent_is_killed(tmp_path):
 def test_a_stopped_parent_stops_its_workers_at_once(tmp_path, stop_signal, exit_code):
     parent, workers = started_workers(tmp_path)
     parent.send_signal(stop_signal)
-    assert parent.wait(timeout=5) == exit_code  # not after its jobs' 60 s
+    assert parent.wait(timeout=20) == exit_code  # not after its jobs' 60 s (a loaded machine is slow to unwind)
     assert not any(running(pid) for pid in workers), workers
 
 

@@ -102,6 +102,16 @@ def make_env(task: str, *, cameras: list[str] = (), width: int = 128, height: in
     return suite.make(spec.env_name, **kwargs)
 
 
+def observe(env) -> dict:
+    """The env's observations, its images drawn in its own GL context: robosuite makes that
+    context current only when it creates it, so once another renderer of this process (ours)
+    has drawn, robosuite's next images would come from the wrong context."""
+    context = getattr(env.sim, "_render_context_offscreen", None)
+    if context is not None:
+        context.gl_ctx.make_current()
+    return env._get_observations(force_update=True)
+
+
 def _body_pose(env, body: str) -> np.ndarray:
     model, data = env.sim.model._model, env.sim.data._data
     i = model.body(body).id

@@ -21,7 +21,7 @@ def robosuite_views(task: str, n: int, seed: int = 0):
     """(joints, openings, {camera: masks}, camera specs) for ``n`` joint states of ``task``."""
     from anchordream_robosuite.cameras import camera_spec
     from anchordream_robosuite.masks import robot_mask
-    from anchordream_robosuite.scene import make_env, robot_state
+    from anchordream_robosuite.scene import make_env, observe, robot_state
 
     env = make_env(task, cameras=CAMERAS, width=WIDTH, height=HEIGHT, segmentation=True)
     env.reset()
@@ -37,7 +37,7 @@ def robosuite_views(task: str, n: int, seed: int = 0):
         env.sim.data.qpos[robot._ref_joint_pos_indexes] = q
         env.sim.data.qpos[robot._ref_gripper_joint_pos_indexes["right"]] = [opening / 2, -opening / 2]
         env.sim.forward()
-        obs = env._get_observations(force_update=True)
+        obs = observe(env)
         q_obs, g_obs = robot_state(obs)
         joints.append(q_obs)
         openings.append(g_obs)
