@@ -88,13 +88,14 @@ def controller_config(kind: str) -> dict:
 
 
 def make_env(task: str, *, cameras: list[str] = (), width: int = 128, height: int = 128,
-             controller: str = "osc", segmentation: bool = False):
-    """A robosuite environment of ``task`` with a Panda, rendering ``cameras`` offscreen."""
+             controller: str = "osc", segmentation: bool = False, seed: int | None = None):
+    """A robosuite environment of ``task`` with a Panda, rendering ``cameras`` offscreen;
+    ``seed`` makes its resets (object placement, the arm's initial noise) repeatable."""
     suite = import_robosuite()
     spec = task_spec(task)
     kwargs = dict(robots="Panda", controller_configs=controller_config(controller), has_renderer=False,
                   has_offscreen_renderer=bool(cameras), use_camera_obs=bool(cameras),
-                  control_freq=CONTROL_FREQ, ignore_done=True, reward_shaping=False, **spec.kwargs)
+                  control_freq=CONTROL_FREQ, ignore_done=True, reward_shaping=False, seed=seed, **spec.kwargs)
     if cameras:
         kwargs.update(camera_names=list(cameras), camera_heights=height, camera_widths=width)
         if segmentation:

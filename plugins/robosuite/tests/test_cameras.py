@@ -23,7 +23,7 @@ def robosuite_views(task: str, n: int, seed: int = 0):
     from anchordream_robosuite.masks import robot_mask
     from anchordream_robosuite.scene import make_env, observe, robot_state
 
-    env = make_env(task, cameras=CAMERAS, width=WIDTH, height=HEIGHT, segmentation=True)
+    env = make_env(task, cameras=CAMERAS, width=WIDTH, height=HEIGHT, segmentation=True, seed=seed)
     env.reset()
     robot = env.robots[0]
     start = env.sim.data.qpos[robot._ref_joint_pos_indexes].copy()
