@@ -339,3 +339,47 @@ def test_lerobot_train_runs_on_seeds_and_synthetic_episodes_merged(tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     assert "End of training" in result.stdout + result.stderr
     shutil.rmtree(tmp_path / "train", ignore_errors=True)
+
+
+def test_synthesize_on_an_so101_recording_writes_its_names_units_robot_type_and_action(so101, tmp_path):
+    """The two-line seed section, the whole pipeline (tiny random model): the synthetic dataset
+    is in the recording's space, its action the next state as the seed's is."""
+    pytest.importorskip("anchordream_so101")
+    pytest.importorskip("anchordream_cosmos")
+    from anchordream_cosmos.tiny import build_tiny_model
+
+    from anchordream.cli import main
+
+    root, states, _ = so101
+    build_tiny_model(tmp_path / "model")
+    manifest = tmp_path / "manifest.yaml"
+    manifest.write_text(textwrap.dedent(f"""
+        version: 1
+        name: so101-synthesize
+        task: pick up the cube
+        seed: {{reader: lerobot, path: {root}}}
+        embodiment: {{name: so101}}
+        cameras:
+          - {{name: front, width: 32, height: 32, fovy: 60, position: [0.5, 0.3, 0.35], look_at: [0.15, 0.0, 0.1]}}
+        expand:
+          per_seed: 1
+          operators:
+            - name: segment
+        render: {{renderer: mujoco}}
+        backbone:
+          name: cosmos
+          model: {tmp_path / 'model'}
+          params: {{device: cpu, safety_checker: none}}
+          generation: {{steps: 1, guidance: 1.0, window: 17, seed: 0}}
+        execution: {{executor: serial}}
+        output: {{path: {tmp_path / 'out'}}}
+        """).lstrip())
+    assert main(["synthesize", str(manifest)]) == 0
+    ds, episode, state, action = written_table(tmp_path / "out" / "dataset")
+    info = json.loads((tmp_path / "out" / "dataset" / "meta" / "info.json").read_text())
+    assert info["robot_type"] == "so101_follower" and info["fps"] == 30
+    assert info["features"]["observation.state"]["names"] == SO101_NAMES
+    assert info["features"]["action"]["names"] == SO101_NAMES
+    for e, seed_state in enumerate(states):    # degrees and 0..100, as recorded
+        np.testing.assert_allclose(state[episode == e], seed_state, atol=1e-3)
+        np.testing.assert_allclose(action[episode == e], next_state(seed_state), atol=1e-3)
