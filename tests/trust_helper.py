@@ -65,8 +65,13 @@ def sleep_in_worker(job: tuple[str, int]) -> int:
 
 
 def map_sleeping(pid_folder: str) -> None:
+    import signal
+
     from anchordream.executors import ProcessExecutor
 
+    # Ctrl-C as at a terminal: a shell that starts us in the background (CI's) ignores SIGINT,
+    # and an ignored signal is inherited
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     print("mapping", flush=True)
     ProcessExecutor(workers=2).map(sleep_in_worker, [(pid_folder, i) for i in range(4)])
 

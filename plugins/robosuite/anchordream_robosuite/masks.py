@@ -30,3 +30,35 @@ def robot_mask(env, obs: dict, camera: str) -> np.ndarray:
 def iou(a: np.ndarray, b: np.ndarray) -> float:
     union = np.logical_or(a, b).sum()
     return float(np.logical_and(a, b).sum() / union) if union else 1.0
+
+
+def segmented_views(task: str, n: int, width: int, height: int, seed: int = 0):
+    """(joints, openings, {camera: robosuite's robot masks}, camera specs) for ``n`` joint
+    states of ``task`` drawn around its start pose (seeded), at ``width`` x ``height``."""
+    from .cameras import camera_spec
+    from .record import DEFAULT_CAMERAS as CAMERAS
+    from .scene import make_env, observe, robot_state
+
+    env = make_env(task, cameras=CAMERAS, width=width, height=height, segmentation=True, seed=seed)
+    env.reset()
+    robot = env.robots[0]
+    start = env.sim.data.qpos[robot._ref_joint_pos_indexes].copy()
+    rng = np.random.default_rng(seed)
+    joints, openings, masks = [], [], {c: [] for c in CAMERAS}
+    for k in range(n):
+        # the shoulder leans forward (down towards the table), which keeps the hand in
+        # agentview's frame; the other joints move either way
+        q = start + (rng.uniform(-0.25, 0.25, 7) + (0, 0.3, 0, 0.2, 0, 0, 0) if k else 0.0)
+        opening = 0.08 if k % 2 == 0 else 0.02
+        env.sim.data.qpos[robot._ref_joint_pos_indexes] = q
+        env.sim.data.qpos[robot._ref_gripper_joint_pos_indexes["right"]] = [opening / 2, -opening / 2]
+        env.sim.forward()
+        obs = observe(env)
+        q_obs, g_obs = robot_state(obs)
+        joints.append(q_obs)
+        openings.append(g_obs)
+        for c in CAMERAS:
+            masks[c].append(robot_mask(env, obs, c))
+    specs = [camera_spec(env, c, width, height) for c in CAMERAS]
+    env.close()  # robosuite's GL context is not made current again once another one is
+    return np.array(joints), np.array(openings), masks, specs

@@ -18,34 +18,16 @@ WIDTH, HEIGHT = 160, 120
 
 
 def robosuite_views(task: str, n: int, seed: int = 0):
-    """(joints, openings, {camera: masks}, camera specs) for ``n`` joint states of ``task``."""
-    from anchordream_robosuite.cameras import camera_spec
-    from anchordream_robosuite.masks import robot_mask
-    from anchordream_robosuite.scene import make_env, observe, robot_state
+    """:func:`anchordream_robosuite.masks.segmented_views` in a fresh process: robosuite draws in
+    a GL context of its own that it makes current only when it creates it, and after the
+    other renderers this test process has run, its images came out empty (seen in CI only)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
 
-    env = make_env(task, cameras=CAMERAS, width=WIDTH, height=HEIGHT, segmentation=True, seed=seed)
-    env.reset()
-    robot = env.robots[0]
-    start = env.sim.data.qpos[robot._ref_joint_pos_indexes].copy()
-    rng = np.random.default_rng(seed)
-    joints, openings, masks = [], [], {c: [] for c in CAMERAS}
-    for k in range(n):
-        # the shoulder leans forward (down towards the table), which keeps the hand in
-        # agentview's frame; the other joints move either way
-        q = start + (rng.uniform(-0.25, 0.25, 7) + (0, 0.3, 0, 0.2, 0, 0, 0) if k else 0.0)
-        opening = 0.08 if k % 2 == 0 else 0.02
-        env.sim.data.qpos[robot._ref_joint_pos_indexes] = q
-        env.sim.data.qpos[robot._ref_gripper_joint_pos_indexes["right"]] = [opening / 2, -opening / 2]
-        env.sim.forward()
-        obs = observe(env)
-        q_obs, g_obs = robot_state(obs)
-        joints.append(q_obs)
-        openings.append(g_obs)
-        for c in CAMERAS:
-            masks[c].append(robot_mask(env, obs, c))
-    specs = [camera_spec(env, c, WIDTH, HEIGHT) for c in CAMERAS]
-    env.close()  # robosuite's GL context is not made current again once another one is
-    return np.array(joints), np.array(openings), masks, specs
+    from anchordream_robosuite.masks import segmented_views
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return pool.submit(segmented_views, task, n, WIDTH, HEIGHT, seed).result(timeout=600)
 
 
 @pytest.mark.parametrize("task", ["Lift", "PickPlaceCan"])
