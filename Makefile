@@ -46,9 +46,11 @@ $(STAMP): pyproject.toml $(addsuffix pyproject.toml,$(DISTS)) scripts/build-pybu
 	  || echo "warning: pybullet has no numpy support; PyBullet renders stay 2-3x slower (see $(VENV)/pybullet-build.log)"
 	@touch $(STAMP)
 
-# the suite runs on every core (pytest-xdist), at most 4: each worker holds its own models
+# the suite runs on every core (pytest-xdist), at most 4: each worker holds its own models and
+# takes whole test files (--dist loadfile), so a module's fixtures (seed demos, tiny models,
+# trained runs) are built once, not once per worker that draws one of its tests
 TEST_WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 1); [ $$n -gt 4 ] && n=4; echo $$n)
-PYTEST_ARGS  ?= -n $(TEST_WORKERS)
+PYTEST_ARGS  ?= -n $(TEST_WORKERS) --dist loadfile
 
 test: setup
 	$(PY) -m pytest $(PYTEST_ARGS)

@@ -1,11 +1,25 @@
-"""The whole suite's defaults: headless GL as `make test` sets it, for a bare `pytest` too.
+"""The whole suite's defaults, for `make test` and a bare `pytest` alike.
 
-MuJoCo 3.9 without ``MUJOCO_GL`` tries GLFW, which needs a display, and every render test
-then fails with ``gladLoadGL error``; EGL (Mesa) renders on the CPU. A value already set
-(``MUJOCO_GL=osmesa pytest``) wins.
+Headless GL: MuJoCo 3.9 without ``MUJOCO_GL`` tries GLFW, which needs a display, and every
+render test then fails with ``gladLoadGL error``; EGL (Mesa) renders on the CPU.
+
+Threads: under pytest-xdist each worker would run torch (and the processes it starts) with
+one OpenMP thread per core, so N workers on N cores run N^2 spinning threads; the cosmos
+training tests took 4.5x longer so (397 s against 87 s for test_cosmos_objective.py in 2
+workers on 2 cores). Each worker gets its share of the cores instead.
+
+A value already set (``MUJOCO_GL=osmesa pytest``, ``OMP_NUM_THREADS=4 pytest -n 2``) wins.
 """
 
 import os
+import sys
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+if "PYTEST_XDIST_WORKER_COUNT" in os.environ:
+    _share = max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"]))
+    for _name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(_name, str(_share))
+    if "torch" in sys.modules:   # imported before this file (a pytest plugin): set it there too
+        sys.modules["torch"].set_num_threads(int(os.environ["OMP_NUM_THREADS"]))

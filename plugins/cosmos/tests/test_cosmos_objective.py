@@ -15,8 +15,9 @@ import math
 import numpy as np
 import pytest
 import torch
-import yaml
 from anchordream_cosmos.train_params import TrainParams
+
+from .conftest import train_manifest
 
 DRAWS = 20000
 
@@ -96,34 +97,16 @@ def test_loss_equals_cosmos_x0_loss_with_its_preconditioning(weighting):
 
 
 @pytest.fixture(scope="module")
-def trainer_for(tmp_path_factory):
-    """A trainer on the tiny model with given train params (the model and seeds built once)."""
-    from anchordream_cosmos.tiny import build_tiny_model
+def trainer_for(train_folder):
+    """A trainer on the tiny model with given train params (the model and seeds built once);
+    windows start every 4th frame, which keeps the latent cache small."""
     from anchordream_cosmos.training import build_trainer
 
     from anchordream.config import load_manifest
-    from anchordream.demo.seed_demos import make_seed_data
     from anchordream.stages import RunContext
 
-    root = tmp_path_factory.mktemp("objective")
-    make_seed_data(root / "seed", episodes=2, seed=0, fps=8, image_size=32)
-    build_tiny_model(root / "model", seed=0)
-
     def make(name, **params):
-        manifest = {
-            "version": 1, "name": "objective-test", "task": "pick up the cube and place it on the target",
-            "seed": {"reader": "lerobot", "path": "seed", "params": {"cameras": {"top": "observation.images.top"}}},
-            "embodiment": {"name": "piper"},
-            "cameras": [{"name": "top", "width": 32, "height": 32, "fovy": 60,
-                         "position": [0.3, 0.0, 0.8], "look_at": [0.3, 0.0, 0.0]}],
-            "render": {"renderer": "mujoco"},
-            "backbone": {"name": "cosmos", "model": "model", "params": {"device": "cpu", "trajectory_length": 16,
-                                                                        "safety_checker": "none"},
-                         "generation": {"window": 9, "steps": 2, "guidance": 1.0}},
-            "train": {"steps": 1, "learning_rate": 1e-3, "batch_size": 2, "output": name, "params": params},
-        }
-        path = root / f"{name}.yaml"
-        path.write_text(yaml.safe_dump(manifest))
+        path = train_manifest(train_folder, name, steps=1, **{"window_stride": 4, **params})
         return build_trainer(RunContext.from_manifest(load_manifest(path)))
     return make
 

@@ -12,41 +12,22 @@ import weakref
 import numpy as np
 import pytest
 import torch
-import yaml
 
-WINDOW = 9
+from .conftest import TRAIN_WINDOW, make_train_folder, train_manifest
+
 SIZE = 40   # no multiple of 16
 
 
 @pytest.fixture(scope="module")
 def task(tmp_path_factory):
-    from anchordream.demo.seed_demos import make_seed_data
-    from anchordream_cosmos.tiny import build_tiny_model
-
-    root = tmp_path_factory.mktemp("data")
-    make_seed_data(root / "seed", episodes=3, seed=0, fps=8, image_size=SIZE)
-    build_tiny_model(root / "model", seed=0)
-    return root
+    return make_train_folder(tmp_path_factory.mktemp("data"), episodes=3, size=SIZE)
 
 
 def run_for(root, output, **params):
     from anchordream.config import load_manifest
     from anchordream.stages import RunContext
 
-    manifest = {
-        "version": 1, "name": "data-test", "task": "pick up the cube and place it on the target",
-        "seed": {"reader": "lerobot", "path": "seed", "params": {"cameras": {"top": "observation.images.top"}}},
-        "embodiment": {"name": "piper"},
-        "cameras": [{"name": "top", "width": SIZE, "height": SIZE, "fovy": 60,
-                     "position": [0.3, 0.0, 0.8], "look_at": [0.3, 0.0, 0.0]}],
-        "render": {"renderer": "mujoco"},
-        "backbone": {"name": "cosmos", "model": "model", "params": {"device": "cpu", "trajectory_length": 16},
-                     "generation": {"window": WINDOW, "steps": 2, "guidance": 1.0}},
-        "train": {"steps": 2, "learning_rate": 1e-3, "batch_size": 2, "output": output,
-                  "params": {"checkpoint_every": 100, "window_stride": 4, **params}},
-    }
-    path = root / f"{output}.yaml"
-    path.write_text(yaml.safe_dump(manifest))
+    path = train_manifest(root, output, steps=2, size=SIZE, checkpoint_every=100, window_stride=4, **params)
     return RunContext.from_manifest(load_manifest(path))
 
 
@@ -103,15 +84,15 @@ def test_frames_the_model_cannot_take_are_trained_at_generations_size(task, monk
     from anchordream_cosmos.backbone import CosmosBackbone
 
     generator = CosmosBackbone(None, model=task / "model", device="cpu", trajectory_length=16, safety_checker="none")
-    frames = np.random.default_rng(0).integers(0, 256, (WINDOW, SIZE, SIZE, 3), dtype=np.uint8)
-    generator.generate(frames, "pick up the cube", None, GenerationSettings(steps=1, guidance=1.0, window=WINDOW))
+    frames = np.random.default_rng(0).integers(0, 256, (TRAIN_WINDOW, SIZE, SIZE, 3), dtype=np.uint8)
+    generator.generate(frames, "pick up the cube", None, GenerationSettings(steps=1, guidance=1.0, window=TRAIN_WINDOW))
     assert seen == [torch.Size(batch.frame_size)]
 
     # each cached row is the VAE latent of the window of the episode's frames at that size
     first = next(iter(training_pairs(run)))
     with torch.no_grad():
         for frames, name in ((first.real, "real"), (first.render, "render")):
-            video = backbone._to_video(pad_frames(_resized(frames, (48, 48))[4:], WINDOW))
+            video = backbone._to_video(pad_frames(_resized(frames, (48, 48))[4:], TRAIN_WINDOW))
             expected = backbone.pipe.encode_render(video)
             cached = trainer.windows.latents(0, 4)[0 if name == "real" else 1]
             torch.testing.assert_close(cached, expected, rtol=1e-5, atol=1e-6)

@@ -10,44 +10,23 @@ import weakref
 
 import pytest
 import torch
-import yaml
 from safetensors import safe_open
 
-WINDOW = 9
-
+from .conftest import TRAIN_WINDOW, train_manifest
 
 @pytest.fixture(scope="module")
-def make(tmp_path_factory):
+def make(train_folder):
     """make(output, **train.params) -> a trainer on two seed demos and the tiny model."""
-    from anchordream_cosmos.tiny import build_tiny_model
     from anchordream_cosmos.training import build_trainer
 
     from anchordream.config import load_manifest
-    from anchordream.demo.seed_demos import make_seed_data
     from anchordream.stages import RunContext
 
-    root = tmp_path_factory.mktemp("scale")
-    make_seed_data(root / "seed", episodes=2, seed=0, fps=8, image_size=32)
-    build_tiny_model(root / "model", seed=0)
-
     def make(output, steps=3, **params):
-        manifest = {
-            "version": 1, "name": "scale-test", "task": "pick up the cube and place it on the target",
-            "seed": {"reader": "lerobot", "path": "seed", "params": {"cameras": {"top": "observation.images.top"}}},
-            "embodiment": {"name": "piper"},
-            "cameras": [{"name": "top", "width": 32, "height": 32, "fovy": 60,
-                         "position": [0.3, 0.0, 0.8], "look_at": [0.3, 0.0, 0.0]}],
-            "render": {"renderer": "mujoco"},
-            "backbone": {"name": "cosmos", "model": "model", "params": {"device": "cpu", "trajectory_length": 16},
-                         "generation": {"window": WINDOW, "steps": 2, "guidance": 1.0}},
-            "train": {"steps": steps, "learning_rate": 1e-3, "batch_size": 2, "output": output,
-                      "params": {"checkpoint_every": 100, **params}},
-        }
-        path = root / f"{output}.yaml"
-        path.write_text(yaml.safe_dump(manifest))
+        path = train_manifest(train_folder, output, steps=steps, **{"checkpoint_every": 100, **params})
         return build_trainer(RunContext.from_manifest(load_manifest(path)))
 
-    make.root = root
+    make.root = train_folder
     return make
 
 
@@ -125,8 +104,8 @@ def test_the_latent_cache_holds_each_drawable_window_and_is_reused(make, monkeyp
         with safe_open(str(path), framework="pt") as f:
             rows[episode.id] = f.get_tensor("real")
             assert f.get_slice("render").get_shape() == list(rows[episode.id].shape)
-        starts = window_starts(episode.length, WINDOW, 4)
-        assert rows[episode.id].shape[0] == len(starts) == (episode.length - WINDOW) // 4 + 1
+        starts = window_starts(episode.length, TRAIN_WINDOW, 4)
+        assert rows[episode.id].shape[0] == len(starts) == (episode.length - TRAIN_WINDOW) // 4 + 1
     batch = first.sample_batch(0)
     for x0, episode in zip(batch.x0, batch.episodes):   # each sample is one cached row (a start of 4k)
         assert any(torch.equal(x0, row) for row in rows[episode])
