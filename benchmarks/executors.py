@@ -13,8 +13,9 @@ to the stage's last item, so they overlap), and ray's overhead against process (
 took less time).
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/executors.py [--per-seed 8] [--repeats 3] [--workers 2] [--staged]
+                                                       [--actor-cpus 0]
 
-Ray runs each actor with ``OMP_NUM_THREADS`` = its CPUs (1); the process executor's generate
+Ray runs each actor with ``OMP_NUM_THREADS`` = its CPUs (at least 1); the process executor's generate
 stage runs in the driver with torch's default threads (all cores). On a machine shared with
 other work that default was 7x slower here (generate 99 s against 5 s), so compare with
 ``OMP_NUM_THREADS=1`` set for both to see the executors' own cost.
@@ -70,9 +71,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--workers", type=int, default=2, help="processes / Ray CPUs")
     parser.add_argument("--staged", action="store_true", help="also run stage by stage")
+    parser.add_argument("--actor-cpus", type=float, default=0,
+                        help="ray: num_cpus_per_actor (1: the actor keeps a CPU, as before 0119bb7)")
     args = parser.parse_args()
     executions = {"process": f"{{executor: process, workers: {args.workers}}}",
-                  "ray": f"{{executor: ray, params: {{num_cpus: {args.workers}, actors: 1}}}}"}
+                  "ray": f"{{executor: ray, params: {{num_cpus: {args.workers}, actors: 1, "
+                         f"num_cpus_per_actor: {args.actor_cpus:g}}}}}"}
     modes = ["streamed", "staged"] if args.staged else ["streamed"]
     runs = [(name, mode) for mode in modes for name in executions]
     results: dict[tuple[str, str], list[dict]] = {run: [] for run in runs}
@@ -90,7 +94,8 @@ def main() -> None:
                     sys.exit(f"{name} ({mode}) failed:\n{done.stderr[-3000:]}")
                 results[(name, mode)].append(json.loads(done.stdout.strip().splitlines()[-1]))
 
-    print(f"tiny task, {args.per_seed} trajectories per seed, {args.workers} workers, "
+    print(f"tiny task, {args.per_seed} trajectories per seed, {args.workers} workers, ray actor CPUs "
+          f"{args.actor_cpus:g}, "
           f"median [lowest, highest] of {args.repeats} runs")
     rates = {}
     for (name, mode), found in results.items():

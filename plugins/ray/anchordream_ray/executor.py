@@ -31,7 +31,7 @@ from anchordream.executors import JobStream, collect, size_of
 
 from .params import RayParams
 
-#: what the workers need from the driver's environment (headless GL, progress switch)
+#: what the workers of a cluster need from the driver's environment (headless GL, progress switch)
 _PASSED_ON = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "ANCHORDREAM_PROGRESS")
 
 
@@ -40,12 +40,13 @@ def connect(params: RayParams) -> None:
     Ray of its own on this machine. A missing cluster is one line saying what to do."""
     if ray.is_initialized():
         return
-    env = {k: os.environ[k] for k in _PASSED_ON if k in os.environ}
-    options: dict[str, Any] = {"include_dashboard": False, "logging_level": "WARNING",
-                               "runtime_env": {"env_vars": env} if env else None}
-    if params.address is None:
+    options: dict[str, Any] = {"include_dashboard": False, "logging_level": "WARNING"}
+    if params.address is None:   # its workers inherit this process's environment
         options.update(num_cpus=params.num_cpus, num_gpus=params.num_gpus)
         allow_slow_start()
+    else:   # a cluster's workers were started by `ray start`: they get it as a runtime env
+        env = {k: os.environ[k] for k in _PASSED_ON if k in os.environ}
+        options["runtime_env"] = {"env_vars": env} if env else None
     try:
         _init(params.address, options)
     except (ConnectionError, TimeoutError, RuntimeError) as exc:
@@ -160,13 +161,13 @@ class RayExecutor:
                 f"execution.params.num_gpus_per_actor: {gpus:g} but the Ray cluster has {self.gpus:g} GPU(s); "
                 "set num_gpus_per_actor: 0 to run the model on CPUs, or join a cluster with GPUs")
         fit_gpu = int(self.gpus // gpus) if gpus else None
-        fit_cpu = int(self.cpus // p.num_cpus_per_actor)
+        fit_cpu = int(self.cpus // p.num_cpus_per_actor) if p.num_cpus_per_actor else None
         actors = p.actors or (fit_gpu if fit_gpu is not None else 1)
         if fit_gpu is not None and actors > fit_gpu:
             raise AnchorDreamError(
                 f"execution.params.actors: {actors} actors of {gpus:g} GPU(s) need {actors * gpus:g} GPUs; the Ray "
                 f"cluster has {self.gpus:g}: set actors: {fit_gpu} or fewer, or num_gpus_per_actor lower")
-        if actors > fit_cpu:
+        if fit_cpu is not None and actors > fit_cpu:
             raise AnchorDreamError(
                 f"execution.params.actors: {actors} actors of {p.num_cpus_per_actor:g} CPU(s) need "
                 f"{actors * p.num_cpus_per_actor:g} CPUs; the Ray cluster has {self.cpus}: set actors: "
@@ -178,9 +179,18 @@ class RayExecutor:
         p = self.params
         cls = ray.remote(_Worker)
         first, self._actors_started = self._actors_started, self._actors_started + count
+        # num_cpus always given: Ray keeps one CPU for the life of an actor that names any other resource
         return [cls.options(num_cpus=p.num_cpus_per_actor, num_gpus=gpus, max_restarts=p.max_retries,
                             max_task_retries=p.max_retries, max_concurrency=1,
                             name=f"anchordream-{self.run_id}-{i}").remote(factory) for i in range(first, first + count)]
+
+    def _fit_beside_tasks(self, actors: int, tasks: bool) -> int:
+        """How many of ``actors`` can start now and leave the tasks (running or to come, if
+        ``tasks``) a CPU: all of them unless they hold CPUs (``num_cpus_per_actor``)."""
+        held = self.params.num_cpus_per_actor
+        if not held or not tasks:
+            return actors
+        return min(actors, int((self.cpus - 1) // held))
 
     def stream_with_state(self, factory: Callable[[], Any], fn: Callable[[Any, Any], Any], items: Iterable[Any],
                           description: str = "jobs", total: int | None = None) -> JobStream:
@@ -188,9 +198,10 @@ class RayExecutor:
         from the moment the stream is made. Each actor has one job running and one waiting,
         so it does not wait for the driver; the actors end with the stream.
 
-        While a task stream of this executor runs (the renders this stream's items come
-        from), the actors leave it a CPU: those that would take the last one start when the
-        tasks end, or when this stream's items do."""
+        Actors hold no CPU unless ``num_cpus_per_actor`` says so; those that do
+        leave a running task stream of this executor (the renders this stream's items come
+        from) a CPU: those that would take the last one start when the tasks end, or when
+        this stream's items do."""
         count = size_of(items, total)
         if count == 0:
             return JobStream(_nothing())
@@ -199,18 +210,17 @@ class RayExecutor:
         for extra in ready[actors:]:
             ray.kill(extra, no_restart=True)
         ready = ready[:actors]
-        fit = int((self.cpus - 1) // self.params.num_cpus_per_actor) if self._task_streams else actors
-        now = max(min(actors, fit) - len(ready), 0)
+        now = max(self._fit_beside_tasks(actors, self._task_streams > 0) - len(ready), 0)
         return JobStream(self._on_actors(factory, fn, items, description, ready, now, actors - len(ready) - now, gpus))
 
     def prepare(self, factory: Callable[[], Any]) -> Callable[[], None]:
         """Start the actors of a ``stream_with_state(factory, ...)`` to come (the same
         ``factory`` object), now, so that they build their state while the caller does other
         work (the pipeline calls it before it expands: the models load during the expansion);
-        they leave the tasks a CPU. Returns what ends those that no stream took."""
+        actors that hold CPUs leave the tasks one. Returns what ends those that no stream took."""
         if id(factory) not in self._prepared:
             actors, gpus = self.actor_resources(None)
-            now = min(actors, int((self.cpus - 1) // self.params.num_cpus_per_actor))
+            now = self._fit_beside_tasks(actors, tasks=True)
             self._prepared[id(factory)] = (factory, self.start_actors(factory, now, gpus) if now > 0 else [])
 
         def end() -> None:

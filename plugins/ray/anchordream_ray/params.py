@@ -21,7 +21,9 @@ class RayParams(BaseModel):
         "generate stage: actors, each holding one model; GPUs / num_gpus_per_actor if omitted (1 without GPUs)"))
     num_gpus_per_actor: float | None = Field(None, ge=0, description=(
         "GPUs each model-holding actor reserves; 1 if the cluster has GPUs, else 0 (the CPU)"))
-    num_cpus_per_actor: float = Field(1, gt=0, description="CPUs each model-holding actor reserves")
+    num_cpus_per_actor: float = Field(0, ge=0, description=(
+        "CPUs each model-holding actor holds while it lives (Ray sets its OMP_NUM_THREADS to this, at least 1); 0: "
+        "none, the render tasks keep every core (its model works on the GPU, or on the CPU between renders)"))
     max_retries: int = Field(3, ge=0, description=(
         "times a job whose worker died is run again, and times an actor is restarted"))
 

@@ -60,7 +60,23 @@ def test_asking_for_a_gpu_the_cluster_lacks_is_one_line(local_ray):
         RayExecutor(num_gpus_per_actor=1).map_with_state(dict, lambda s, x: x, [1, 2])
     assert "\n" not in str(error.value) and "num_gpus_per_actor: 0" in str(error.value)
     with pytest.raises(AnchorDreamError, match="actors: 2 or fewer"):
-        RayExecutor(actors=3).map_with_state(dict, lambda s, x: x, [1, 2, 3])
+        RayExecutor(actors=3, num_cpus_per_actor=1).map_with_state(dict, lambda s, x: x, [1, 2, 3])
+
+
+def test_model_holding_actors_leave_every_cpu_to_the_tasks(local_ray):
+    """Ray keeps a CPU for the life of an actor that names any resource (num_gpus=0 included),
+    which left the renders one core of two while the model waited for them; by default the
+    actors hold none: the tasks run on every CPU beside them."""
+    from anchordream_ray.executor import RayExecutor
+
+    executor = RayExecutor(actors=2)
+    with executor.stream_with_state(os.getpid, lambda pid, x: pid, [0, 1, 2, 3]) as jobs:
+        assert len({pid for _, pid in jobs}) == 2           # both actors are up and ran jobs
+        assert local_ray.available_resources().get("CPU") == 2
+        assert executor.map(lambda x: -x, [1, 2, 3]) == [-1, -2, -3]
+    held = RayExecutor(actors=1, num_cpus_per_actor=1)
+    with held.stream_with_state(os.getpid, lambda pid, x: pid, [0, 1]) as jobs:
+        assert len(list(jobs)) == 2 and local_ray.available_resources().get("CPU") == 1
 
 
 def slow_job(folder: str, item: int) -> int:
