@@ -47,10 +47,11 @@ $(STAMP): pyproject.toml $(addsuffix pyproject.toml,$(DISTS)) scripts/build-pybu
 	@touch $(STAMP)
 
 # the suite runs on every core (pytest-xdist), at most 4: each worker holds its own models and
-# takes whole test files (--dist loadfile), so a module's fixtures (seed demos, tiny models,
-# trained runs) are built once, not once per worker that draws one of its tests
+# takes whole test modules (--dist loadgroup, each test in its module's xdist_group, see
+# conftest.py; robosuite's modules, which share one recording, in one group), so a fixture
+# (seed demos, tiny models, trained runs) is built once, not once per worker that draws a test
 TEST_WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 1); [ $$n -gt 4 ] && n=4; echo $$n)
-PYTEST_ARGS  ?= -n $(TEST_WORKERS) --dist loadfile
+PYTEST_ARGS  ?= -n $(TEST_WORKERS) --dist loadgroup
 
 test: setup
 	$(PY) -m pytest $(PYTEST_ARGS)

@@ -14,6 +14,8 @@ A value already set (``MUJOCO_GL=osmesa pytest``, ``OMP_NUM_THREADS=4 pytest -n 
 import os
 import sys
 
+import pytest
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
@@ -23,3 +25,13 @@ if "PYTEST_XDIST_WORKER_COUNT" in os.environ:
         os.environ.setdefault(_name, str(_share))
     if "torch" in sys.modules:   # imported before this file (a pytest plugin): set it there too
         sys.modules["torch"].set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(items):
+    """Under ``--dist loadgroup`` (make test) a test module is one unit of work, so its module
+    fixtures are built once; a test that a conftest put in an ``xdist_group`` of its own (tests
+    of several modules sharing a session fixture) stays there."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))

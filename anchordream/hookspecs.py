@@ -128,6 +128,16 @@ def anchordream_register_executors(register):
     worker builds ``factory()`` once (the generate stage's backbone) and runs ``fn(state,
     item)``; ``on_result(i, result)`` is called in the calling process as each item finishes.
     Without it the generate stage builds the backbone once in the calling process.
+
+    To stream (``synthesize`` feeds each stage's results to the next as they come, and stage
+    by stage without these), an executor offers ``stream(fn, items, description, total=None)``
+    and ``stream_with_state(factory, fn, items, description, total=None)``: each returns an
+    ``anchordream.executors.JobStream`` of ``(index, result)`` pairs in the order the jobs
+    finish, reads ``items`` lazily (another stream's results), and stops its workers when
+    closed. ``prepare(factory)`` may start the workers of a ``stream_with_state`` to come
+    (the pipeline calls it before expanding, so models load meanwhile) and returns what ends
+    those no stream took. ``anchordream.executors.ProcessExecutor`` and the ``ray`` plugin's
+    executor are the ones to read.
     """
 
 

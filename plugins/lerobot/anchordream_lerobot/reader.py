@@ -248,12 +248,16 @@ class LeRobotReader:
             if unknown:
                 raise AnchorDreamError(f"seed.episodes: {unknown} not in {path} "
                                        f"(it has episodes 0..{ds.meta.total_episodes - 1})")
-        table = ds.hf_dataset.with_format("numpy")
+        has_actions = self.actions in features and self.actions is not None
+        # the columns at once: a column of a numpy-formatted dataset is read row by row (2505
+        # rows of 5 columns: 1.0 s against 0.01 s here, most of an expansion's start)
+        table = ds.hf_dataset.select_columns(["episode_index", "frame_index", "task_index", self.state,
+                                              *([self.actions] if has_actions else [])]).with_format("numpy")[:]
         episode_of = np.asarray(table["episode_index"])
         frame_of = np.asarray(table["frame_index"])
         state_all = np.asarray(table[self.state], dtype=np.float64).reshape(len(episode_of), -1)
         action_all = (np.asarray(table[self.actions], dtype=np.float64).reshape(len(episode_of), -1)
-                      if self.actions in features and self.actions is not None else None)
+                      if has_actions else None)
         tasks = {int(i): str(t) for t, i in zip(ds.meta.tasks.index, ds.meta.tasks["task_index"])}
         task_of = np.asarray(table["task_index"])
         rows_of = {}
