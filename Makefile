@@ -48,8 +48,8 @@ $(STAMP): pyproject.toml $(addsuffix pyproject.toml,$(DISTS)) scripts/build-pybu
 
 # the suite runs on every core (pytest-xdist), at most 4: each worker holds its own models and
 # takes whole test modules (--dist loadgroup, each test in its module's xdist_group, see
-# conftest.py; robosuite's modules, which share one recording, in one group), so a fixture
-# (seed demos, tiny models, trained runs) is built once, not once per worker that draws a test
+# conftest.py; robosuite's modules, which share one recording, are one group, Ray's another),
+# so a fixture (seed demos, tiny models, trained runs) is built once, not once per worker
 TEST_WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 1); [ $$n -gt 4 ] && n=4; echo $$n)
 PYTEST_ARGS  ?= -n $(TEST_WORKERS) --dist loadgroup
 

@@ -27,11 +27,17 @@ if "PYTEST_XDIST_WORKER_COUNT" in os.environ:
         sys.modules["torch"].set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 
 
+#: test folders whose modules are one unit of work: robosuite's share one session recording;
+#: Ray's run long (a local Ray each), and xdist starts the units with the most tests first
+GROUPED = {"plugins/robosuite/tests/": "robosuite", "plugins/ray/tests/": "ray"}
+
+
 @pytest.hookimpl(trylast=True)
 def pytest_collection_modifyitems(items):
-    """Under ``--dist loadgroup`` (make test) a test module is one unit of work, so its module
-    fixtures are built once; a test that a conftest put in an ``xdist_group`` of its own (tests
-    of several modules sharing a session fixture) stays there."""
+    """Under ``--dist loadgroup`` (make test) a test module, or a folder of ``GROUPED``, is one
+    unit of work, so its fixtures are built once; a test already in an ``xdist_group`` stays there."""
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
-            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+            module = item.nodeid.split("::")[0]
+            group = next((name for folder, name in GROUPED.items() if module.startswith(folder)), module)
+            item.add_marker(pytest.mark.xdist_group(group))

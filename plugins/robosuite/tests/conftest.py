@@ -1,10 +1,10 @@
 """Two scripted Lift demos with both cameras at 64x64, recorded once per session; under
-pytest-xdist (``--dist loadgroup``) every test here runs in one worker, so once in all."""
+pytest-xdist (``--dist loadgroup``) every test here runs in one worker (the root conftest's
+GROUPED), so once in all."""
 
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import pytest
 
@@ -22,10 +22,3 @@ def lift(tmp_path_factory):
     out = tmp_path_factory.mktemp("robosuite") / "lift"
     summary = record("Lift", out, episodes=2, cameras=CAMERAS, width=64, height=64, log=lambda *_: None)
     return out, summary
-
-
-def pytest_collection_modifyitems(items):
-    here = Path(__file__).parent
-    for item in items:
-        if item.path.is_relative_to(here):
-            item.add_marker(pytest.mark.xdist_group("robosuite-lift"))
