@@ -96,13 +96,8 @@ def check_trajectory(traj: Trajectory, embodiment, params: FeasibilityParams | N
         height = "default" if p.table_height is None else p.table_height
         frames = sorted({*range(0, len(q), p.collision_stride), len(q) - 1})
         found = set()
-        # a free frame is told by the early-stopping check (at the home pose 3.7x faster than
-        # listing every pair on PiPER, 2x on Panda); only a frame in contact is listed
-        touching = getattr(embodiment, "in_collision", None)
         for t in frames:
             width = float(np.clip(traj.gripper[t], 0.0, embodiment.max_opening))
-            if touching is not None and not touching(q[t], gripper_width=width, table_height=height):
-                continue
             for pair in embodiment.collisions(q[t], gripper_width=width, table_height=height):
                 found.add("table_collision" if "table" in pair else "self_collision")
             if found and first_only:
