@@ -152,3 +152,45 @@ def test_self_collision_is_found_and_allowed_pairs_are_not(robot):
     assert not found & allowed
     # the closed fingers touch each other by design, and that is allowed
     assert robot.collisions(robot.home, gripper_width=0.0, table_height=None) == []
+
+
+def test_collisions_along_a_trajectory_are_those_of_each_frame(robot):
+    rng = np.random.default_rng(5)
+    q = rng.uniform(robot.lower, robot.upper, size=(40, robot.dof))
+    widths = rng.uniform(0, robot.max_opening, size=40)
+    expected = {t: pairs for t in range(40)
+                if (pairs := robot.collisions(q[t], gripper_width=widths[t]))}
+    assert expected, "random configurations of a real arm do meet the table or themselves"
+    assert robot.collisions_along(q, widths) == expected
+    assert robot.collisions_along(q, widths, first=True) == {min(expected): expected[min(expected)]}
+    every_third = range(0, 40, 3)
+    assert robot.collisions_along(q, widths, frames=every_third) == \
+        {t: p for t, p in expected.items() if t in every_third}
+    widths[7] = 1.5 * robot.max_opening
+    with pytest.raises(AnchorDreamError, match="gripper opening .* at step 7 is outside"):
+        robot.collisions_along(q, widths)
+
+
+def test_a_mesh_meets_the_table_when_one_of_its_vertices_is_below_it():
+    # independent of coal's half-space test: the mesh's own vertices, placed by pinocchio
+    panda = anchordream.embodiment("panda")
+    kin = panda.kinematics
+    geom, gdata = kin._collision_model()[:2]
+    meshes = [(i, obj) for i, obj in enumerate(geom.geometryObjects)
+              if obj.name.endswith("/hull")]
+    assert meshes, "Panda's links are meshes: each meets the table as its convex hull"
+    rng = np.random.default_rng(2)
+    height = panda.descriptor.collision.table_height
+    agree = below_seen = 0
+    for q in rng.uniform(panda.lower, panda.upper, size=(150, panda.dof)):
+        hits = {frozenset(p) for p in panda.collisions(q)}
+        for i, hull in meshes:
+            mesh = next(o for o in geom.geometryObjects if o.name == hull.name[:-len("/hull")])
+            vertices = np.asarray(mesh.geometry.vertices())
+            placement = gdata.oMg[i]
+            lowest = (vertices @ placement.rotation.T + placement.translation)[:, 2].min()
+            link = kin.full.frames[mesh.parentFrame].name
+            below_seen += lowest < height
+            agree += (lowest < height) == (frozenset((link, "table")) in hits)
+    assert below_seen > 10
+    assert agree == 150 * len(meshes)

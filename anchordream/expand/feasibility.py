@@ -95,13 +95,10 @@ def check_trajectory(traj: Trajectory, embodiment, params: FeasibilityParams | N
     if p.collisions:
         height = "default" if p.table_height is None else p.table_height
         frames = sorted({*range(0, len(q), p.collision_stride), len(q) - 1})
-        found = set()
-        for t in frames:
-            width = float(np.clip(traj.gripper[t], 0.0, embodiment.max_opening))
-            for pair in embodiment.collisions(q[t], gripper_width=width, table_height=height):
-                found.add("table_collision" if "table" in pair else "self_collision")
-            if found and first_only:
-                break
+        widths = np.clip(traj.gripper, 0.0, embodiment.max_opening)
+        hits = embodiment.collisions_along(q, widths, table_height=height, frames=frames, first=first_only)
+        found = {"table_collision" if "table" in pair else "self_collision"
+                 for pairs in hits.values() for pair in pairs}
         for reason in ("self_collision", "table_collision"):
             if reason in found and fail(reason):
                 return reasons

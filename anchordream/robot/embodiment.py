@@ -257,6 +257,33 @@ class Embodiment:
         height = self.descriptor.collision.table_height if table_height == "default" else table_height
         return self.kinematics.collisions(q, fingers, height)
 
+    def collisions_along(self, q: Any, gripper_width: Any = 0.0, table_height: float | None | str = "default",
+                         frames: Any = None, first: bool = False) -> dict[int, list[tuple[str, str]]]:
+        """The frames of a (T, n) joint trajectory in contact, each with its link pairs as in
+        :meth:`collisions`: at every frame, or only at ``frames``; ``gripper_width`` one opening
+        or one per frame; ``first``: stop at the first frame in contact. The checks on ``q``
+        and the openings run once for the whole trajectory, not once a frame."""
+        q = self.check_configuration(q)
+        if q.ndim != 2:
+            raise EmbodimentError(f"{self.name}: collisions_along takes (T, {self.dof}) joints, got {q.shape}")
+        widths = np.broadcast_to(np.asarray(gripper_width, dtype=float), (len(q),))
+        bad = ~np.isfinite(widths) | (widths < -1e-9) | (widths > self.max_opening + 1e-9)
+        if bad.any():
+            t = int(np.argmax(bad))
+            raise EmbodimentError(f"{self.name}: gripper opening {widths[t]} m at step {t} is outside "
+                                  f"[0, {self.max_opening}] m")
+        fingers = np.stack([self.finger_positions(w) for w in np.unique(widths)]) if len(q) else None
+        index = {w: i for i, w in enumerate(np.unique(widths))}
+        height = self.descriptor.collision.table_height if table_height == "default" else table_height
+        found: dict[int, list[tuple[str, str]]] = {}
+        for t in range(len(q)) if frames is None else frames:
+            pairs = self.kinematics.collisions(q[t], fingers[index[widths[t]]], height)
+            if pairs:
+                found[int(t)] = pairs
+                if first:
+                    break
+        return found
+
     def in_collision(self, q: Any, gripper_width: float = 0.0, table_height: float | None | str = "default") -> bool:
         q = self.check_configuration(q)
         fingers = self.finger_positions(gripper_width)

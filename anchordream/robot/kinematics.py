@@ -34,7 +34,7 @@ never returns a wrong ``q``: on failure ``q`` is ``None`` and ``reason`` says wh
 Collisions use the URDF's collision geometry through coal on the full model (fingers set
 from the gripper opening): self-collision between links that are not adjacent and not in
 the allowed list, and contact with the table, a half-space below ``z = table_height`` (a
-mesh's vertices are tested against it directly: see :meth:`Kinematics._collision_model`).
+mesh meets it as its convex hull: see :meth:`Kinematics._collision_model`).
 """
 
 from __future__ import annotations
@@ -55,6 +55,19 @@ TABLE = "table"
 #: pair equally often, so 8 postures spread over the joint ranges of up to 8 joints
 L8 = np.array([[0, 0, 0, 0, 0, 0, 0], [0, 0, 0, 1, 1, 1, 1], [0, 1, 1, 0, 0, 1, 1], [0, 1, 1, 1, 1, 0, 0],
                [1, 0, 1, 0, 1, 0, 1], [1, 0, 1, 1, 0, 1, 0], [1, 1, 0, 0, 1, 1, 0], [1, 1, 0, 1, 0, 0, 1]])
+
+
+def _solve_spd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x = b`` for a symmetric positive definite ``a`` (Cholesky, LAPACK's dposv: a
+    fraction of numpy.linalg.solve's overhead on a 7x7 system)."""
+    global _dposv
+    if _dposv is None:
+        from scipy.linalg.lapack import dposv as _dposv
+    _, x, info = _dposv(a, b)
+    return x if info == 0 else np.linalg.solve(a, b)
+
+
+_dposv = None
 
 
 class KinematicsError(AnchorDreamError):
@@ -127,6 +140,7 @@ class Kinematics:
             raise KinematicsError(f"{name}: list the arm joints in kinematic-tree order: "
                                   f"{', '.join(self.model.names[1:])}")
         self.n = self.model.nq
+        self._eye = np.eye(self.n)
         self.lower = self.model.lowerPositionLimit.copy()
         self.upper = self.model.upperPositionLimit.copy()
         for fname, (link, xyz, rpy) in frames.items():
@@ -223,14 +237,16 @@ class Kinematics:
         ``axes_fid`` (``None``: of ``fid``); ``rot_err`` is about the axes of positive weight.
         """
         model, data, lower, upper = self.model, self.data, self.lower, self.upper
-        eye = np.eye(self.n)
+        eye = self._eye
         q = np.minimum(np.maximum(q0, lower), upper)
         err = np.empty(6)
-        checked = w[3:] > 0
-        exact_rotation = not np.all(w[3:] == w[3])
+        checked = (w[3:] > 0).astype(float)
+        exact_rotation = not (w[3] == w[4] == w[5])
         if not exact_rotation:
             axes_fid = None  # equal weights: the axes they are about do not matter
         pe = re = math.inf
+        # (a warm-started solve takes about one step: the small-array numpy calls of each,
+        # not pinocchio, are its cost, hence LAPACK's dposv and plain floats below)
         for it in range(max_iters + 1):
             pin.computeJointJacobians(model, data, q)
             placement = pin.updateFramePlacement(model, data, fid)
@@ -243,7 +259,7 @@ class Kinematics:
             if to_axes is not None:
                 err[3:] = to_axes @ err[3:]
             pe = math.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2)
-            re = float(np.linalg.norm(err[3:][checked]))
+            re = math.sqrt(checked[0] * err[3] ** 2 + checked[1] * err[4] ** 2 + checked[2] * err[5] ** 2)
             if pe <= pos_tol and re <= rot_tol:
                 return q, pe, re, it, True
             if it == max_iters:
@@ -259,7 +275,7 @@ class Kinematics:
             # Sugihara's damping: the squared weighted error plus a small bias keeps steps
             # short far from the target and Gauss-Newton fast close to it
             lam = 0.5 * float(err @ we) + 1e-6
-            dq = np.linalg.solve(JtW @ J + lam * eye, JtW @ err)
+            dq = _solve_spd(JtW @ J + lam * eye, JtW @ err)
             # a joint held at its limit and pushed further would only be clipped back: solve
             # again without it so the other joints take over its share of the motion
             blocked = ((q <= lower) & (dq < 0)) | ((q >= upper) & (dq > 0))
@@ -267,7 +283,7 @@ class Kinematics:
                 J = J.copy()
                 J[:, blocked] = 0.0
                 JtW = J.T * w
-                dq = np.linalg.solve(JtW @ J + lam * eye, JtW @ err)
+                dq = _solve_spd(JtW @ J + lam * eye, JtW @ err)
             q = np.minimum(np.maximum(q + dq, lower), upper)
         return q, pe, re, max_iters, False
 
@@ -381,7 +397,10 @@ class Kinematics:
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
         J = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL)[task]
-        null = np.eye(self.n) - np.linalg.pinv(J) @ J
+        # the projector onto the task's null space, I - J+ J, with J+ = J^T (J J^T)^-1 (5x
+        # cheaper than an SVD pseudo-inverse), slightly damped so that it stays bounded at a
+        # singularity (the solve onto the target below corrects what the damping leaves)
+        null = self._eye - J.T @ _solve_spd(J @ J.T + 1e-9 * self._eye[:len(J), :len(J)], J)
         moved = np.minimum(np.maximum(q + null @ (gain * (q_ref - q)), self.lower), self.upper)
         q2, _, _, its, ok = self._solve(target, moved, fid, w, pos_tol, rot_tol, max_iters)
         return (q2, its) if ok else (q, its)
@@ -418,21 +437,26 @@ class Kinematics:
                                    coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0))
         table_id = geom.addGeometryObject(table)
         table_pairs = []
-        # a mesh meets the table plane when one of its vertices is below it: coal tests a
-        # half-space against every triangle (no bounding volume excludes it), 5-15 ms per
-        # 10k-triangle mesh such as the SO-101's, where the vertices take microseconds
-        table_meshes: dict[int, tuple[int, np.ndarray]] = {}
-        for i, obj in enumerate(geom.geometryObjects[:table_id]):
-            if link_of(obj) not in self._table_ignore and obj.parentJoint != 0:
-                geom.addCollisionPair(pin.CollisionPair(i, table_id))
-                table_pairs.append(len(geom.collisionPairs) - 1)
-                if isinstance(obj.geometry, coal.BVHModelBase):
-                    table_meshes[table_pairs[-1]] = (i, np.asarray(obj.geometry.vertices()).T.copy())
+        # a mesh meets the table plane when one of its vertices is below it, that is when its
+        # convex hull does: coal tests a half-space against every triangle of a mesh (no
+        # bounding volume excludes it, 5-15 ms per 10k-triangle mesh such as the SO-101's)
+        # and against a convex hull by its support point, so each mesh meets the table as
+        # its hull (the same answer), a geometry of its own that no other pair uses
+        for i, obj in enumerate(list(geom.geometryObjects[:table_id])):
+            if link_of(obj) in self._table_ignore or obj.parentJoint == 0:
+                continue
+            if isinstance(obj.geometry, coal.BVHModelBase):
+                obj.geometry.buildConvexHull(False, "Qt")
+                i = geom.addGeometryObject(pin.GeometryObject(
+                    f"{obj.name}/hull", obj.parentJoint, obj.parentFrame, obj.placement,
+                    obj.geometry.convex))
+            geom.addCollisionPair(pin.CollisionPair(i, table_id))
+            table_pairs.append(len(geom.collisionPairs) - 1)
         gdata = geom.createData()
         fdata = full.createData()
         arm_idx = [full.idx_qs[full.getJointId(n)] for n in self.model.names[1:]]
         finger_idx = [full.idx_qs[full.getJointId(n)] for n in self._gripper_joints]
-        self._collision = (geom, gdata, fdata, table_id, table_pairs, arm_idx, finger_idx, table_meshes, link_of)
+        self._collision = (geom, gdata, fdata, table_id, table_pairs, arm_idx, finger_idx, link_of)
         return self._collision
 
     def _full_q(self, q: np.ndarray, fingers: np.ndarray) -> np.ndarray:
@@ -443,24 +467,13 @@ class Kinematics:
         return qf
 
     def _prepare(self, q: np.ndarray, fingers: np.ndarray, table_height: float | None) -> tuple:
-        geom, gdata, fdata, table_id, table_pairs, _, _, table_meshes, _ = self._collision_model()
+        geom, gdata, fdata, table_id, table_pairs, *_ = self._collision_model()
         geom.geometryObjects[table_id].placement = pin.SE3(
             np.eye(3), np.array([0.0, 0.0, table_height or 0.0]))
         for k in table_pairs:
-            gdata.activeCollisionPairs[k] = table_height is not None and k not in table_meshes
+            gdata.activeCollisionPairs[k] = table_height is not None
         pin.updateGeometryPlacements(self.full, fdata, geom, gdata, self._full_q(q, fingers))
         return geom, gdata
-
-    def _meshes_below(self, gdata, table_height: float | None) -> set[int]:
-        """The table pairs (of :meth:`_collision_model`'s meshes) with a vertex under the table."""
-        if table_height is None:
-            return set()
-        below = set()
-        for k, (i, vertices) in self._collision[7].items():
-            placement = gdata.oMg[i]
-            if (placement.rotation[2] @ vertices).min() + placement.translation[2] < table_height:
-                below.add(k)
-        return below
 
     def collisions(self, q: np.ndarray, fingers: np.ndarray, table_height: float | None) -> list[tuple[str, str]]:
         # most configurations asked about are free: the early-stopping check tells them (at the
@@ -469,11 +482,10 @@ class Kinematics:
             return []
         geom, gdata = self._prepare(q, fingers, table_height)
         pin.computeCollisions(geom, gdata, False)
-        below = self._meshes_below(gdata, table_height)
         link_of = self._collision[-1]
         hits = []
         for k, cp in enumerate(geom.collisionPairs):
-            if k in below or (gdata.activeCollisionPairs[k] and gdata.collisionResults[k].isCollision()):
+            if gdata.activeCollisionPairs[k] and gdata.collisionResults[k].isCollision():
                 a, b = geom.geometryObjects[cp.first], geom.geometryObjects[cp.second]
                 pair = (link_of(a) if a.name != TABLE else TABLE, link_of(b) if b.name != TABLE else TABLE)
                 if pair not in hits:
@@ -482,4 +494,4 @@ class Kinematics:
 
     def in_collision(self, q: np.ndarray, fingers: np.ndarray, table_height: float | None) -> bool:
         geom, gdata = self._prepare(q, fingers, table_height)
-        return bool(pin.computeCollisions(geom, gdata, True)) or bool(self._meshes_below(gdata, table_height))
+        return bool(pin.computeCollisions(geom, gdata, True))
