@@ -123,13 +123,24 @@ def test_object_segments_keep_their_pose_relative_to_the_moved_object(expanded, 
     checked = 0
     for traj in trajectories:
         tcp = tcp_path(piper, traj.joints)
-        for seg in (s for s in traj.segments if s.kind == "object"):
+        stitch = next(op for op in traj.provenance["operators"] if op["name"] == "stitch")
+        eased = {e["segment"]: e["frames"][0] for e in stitch["params"]["eased"]}
+        for i, seg in enumerate(traj.segments):
+            if seg.kind != "object":
+                continue
             source = seeds[seg.source]  # recombine may take it from another seed
-            src_tcp = tcp_path(piper, source.joints[seg.source_start:seg.source_start + len(seg)])
+            frames = eased.get(i, len(seg))
+            src_tcp = tcp_path(piper, source.joints[seg.source_start:seg.source_start + frames])
             rel_new = np.linalg.inv(traj.key_state(seg.object).pose()) @ tcp[seg.start:seg.end]
             rel_src = np.linalg.inv(source.key_state(seg.object).pose()) @ src_tcp
-            assert np.abs(rel_new[:, :3, 3] - rel_src[:, :3, 3]).max() < 1e-3
-            assert np.abs(rel_new[:, :3, :3] - rel_src[:, :3, :3]).max() < 1e-2
+            if i in eased:   # the same path on another time law: the ends, and every pose on it
+                assert np.abs(rel_new[[0, -1], :3, 3] - rel_src[[0, -1], :3, 3]).max() < 1e-3
+                gap = np.linalg.norm(rel_new[:, None, :3, 3] - rel_src[None, :, :3, 3], axis=2).min(axis=1)
+                step = np.linalg.norm(np.diff(rel_src[:, :3, 3], axis=0), axis=1).max()
+                assert gap.max() < 1e-3 + step / 2
+            else:
+                assert np.abs(rel_new[:, :3, 3] - rel_src[:, :3, 3]).max() < 1e-3
+                assert np.abs(rel_new[:, :3, :3] - rel_src[:, :3, :3]).max() < 1e-2
             checked += 1
     assert checked >= 2 * len(trajectories)
 

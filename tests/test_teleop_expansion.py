@@ -20,6 +20,7 @@ from anchordream.expand import motion_quality as mq
 from anchordream.expand.feasibility import check_trajectory
 from anchordream.expand.retime import Retime
 from anchordream.expand.segment import SegmentOperator
+from anchordream.expand.stitch import Stitch
 from anchordream.plugins import get_manager
 from anchordream.stages import RunContext
 from anchordream.stages.cleaning import clean_seed
@@ -244,12 +245,62 @@ def test_a_junction_the_robot_cannot_follow_whole_is_joined_locally_not_stopped(
         return np.linalg.norm(off, axis=1).max() <= 0.02
 
     params, motion = StitchParams(), (2.0, 40.0)
-    _, whole = transition(start, end, fps, params, motion)
-    poses, joined = transition(start, end, fps, params, motion, near_the_line)
+    whole = transition(start, end, fps, params, motion).joint
+    poses, joined, carried = transition(start, end, fps, params, motion, near_the_line)
+    assert carried == (1.0, 1.0)
     assert whole == "C2" and joined == "C2 local"
     # the junction keeps its motion: no stop
     v = np.diff(poses[:, :3, 3], axis=0) * fps
     assert np.linalg.norm(v[-1] - end.v) < 0.02 and np.linalg.norm(v[0] - start.v) < 0.02
+
+
+def test_an_eased_segment_keeps_its_path_and_ramps_its_speed_within_the_bounds():
+    from anchordream.expand.poses import eased_frames, resample_poses
+
+    fps, n, speed = 30.0, 31, 0.25
+    line = np.tile(np.eye(4), (n, 1, 1))
+    line[:, :3, 3] = [0.2, 0.1, 0.15] + np.arange(n)[:, None] / fps * [0.0, 0.0, -speed]
+    for rate, seconds in ((0.0, 0.3), (0.5, 0.2)):
+        at = eased_frames(n, fps, (rate, seconds), None)
+        assert at[0] == 0 and at[-1] == n - 1 and np.all(np.diff(at) > 0)
+        z = resample_poses(line, at)[:, 2, 3]
+        v = np.diff(z) * fps
+        assert abs(abs(v[0]) - rate * speed) <= 0.05 * speed       # starts at the part carried
+        assert np.allclose(np.abs(v[-5:]), speed)                  # then moves as before
+        # longer by half the speed it gives up over the ramp, rounded to whole frames
+        assert len(at) - n == round(seconds * (1 - rate) / 2 * fps)
+        peak = np.abs(np.diff(v)).max() * fps
+        assert peak <= 1.15 * 1.875 * (1 - rate) * speed / seconds
+    assert eased_frames(5, fps, (0.0, 0.5), None) is None           # no room for that ramp
+
+
+def test_a_junction_that_cannot_carry_the_segments_motion_eases_the_segment_not_stops():
+    # the object segment leaves B back towards A at 0.2 m/s; with no room to swing past B the
+    # transition arrives at rest: the segment then starts from rest along its own path
+    fps, n_free, n_obj = 30.0, 30, 30
+    n = n_free + n_obj
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:n_free, :3, 3] = [0.1, 0.0, 0.2]
+    poses[n_free:, :3, 3] = [0.3, 0.0, 0.2] + np.arange(n_obj)[:, None] / fps * [-0.2, 0.0, 0.0]
+    joints = np.zeros((n, 6))
+    grip = np.r_[np.full(n_free + 10, 0.05), np.zeros(n_obj - 10)]
+    grasp = KeyState(n_free + 10, "grasp", tuple(map(tuple, poses[n_free + 10].tolist())), "object0")
+    traj = Trajectory(joints, grip, fps, "piper", ee_path=poses, key_states=[grasp],
+                      segments=[Segment(0, n_free, "free"), Segment(n_free, n, "object", "object0")])
+    stitched = Stitch(max_overshoot=0.002, max_acceleration=2.0, max_jerk=40.0)(
+        [traj], ExpandContext(np.random.default_rng(0)))[0]
+    junctions = next(op for op in stitched.provenance["operators"] if op["name"] == "stitch")["params"]["junctions"]
+    assert junctions == ["C0 eased"]
+    entry = stitched.segments[1].start
+    xyz = stitched.ee_path[:, :3, 3]
+    v = np.diff(xyz, axis=0) * fps
+    assert np.linalg.norm(v[entry - 1]) < 0.01 and np.linalg.norm(v[entry]) < 0.05   # from rest
+    assert np.linalg.norm(v[-1] - [-0.2, 0, 0]) < 1e-6                                  # then as before
+    assert np.linalg.norm(np.diff(v, axis=0), axis=1).max() * fps <= 1.15 * 2.0           # no jump
+    # the grasp stays where it was on the path, with the gripper closing there
+    key = stitched.key_states[0]
+    assert np.allclose(xyz[key.frame], poses[n_free + 10, :3, 3], atol=0.01)
+    assert stitched.gripper[key.frame - 2] == pytest.approx(0.05) and stitched.gripper[-1] == 0
 
 
 def test_the_grasp_segment_ends_once_the_tcp_has_left_the_object(piper):

@@ -1,4 +1,4 @@
-"""Rigid-body geometry of expansion: object frames, rigid moves, min-jerk and slerp.
+"""Rigid-body geometry of expansion: object frames, rigid moves, min-jerk, slerp, easing.
 
 Poses are 4x4 homogeneous matrices in the robot base frame (metres), stacked as (N, 4, 4).
 """
@@ -63,6 +63,58 @@ def quintic(x0: np.ndarray, v0: np.ndarray, a0: np.ndarray, x1: np.ndarray, v1: 
     c5 = (12 * d - 6 * (v1 + v0) * T + (a1 - a0) * T ** 2) / (2 * T ** 5)
     t = np.asarray(t, dtype=np.float64)[:, None]
     return x0 + t * (v0 + t * (a0 / 2 + t * (c3 + t * (c4 + t * c5))))
+
+
+def eased_frames(n: int, fps: float, ramp_in: tuple[float, float] | None = None,
+                 ramp_out: tuple[float, float] | None = None) -> np.ndarray | None:
+    """Fractional frame indices (0 to n-1) at which to resample an ``n``-frame segment, one
+    per 1/fps seconds, so that it starts at ``rate`` times its own speed and reaches it over
+    ``seconds`` (``ramp_in = (rate, seconds)``), and slows likewise to a rate over its last
+    ``ramp_out``: the same path, eased in or out. The rate follows a minimum-jerk profile
+    (10u^3 - 15u^4 + 6u^5), so the segment's acceleration stays continuous; its peak
+    adds (1 - rate) x 1.875 / seconds of the segment's speed to it, and its jerk
+    (1 - rate) x 5.77 / seconds^2. The ramps are stretched a little so that the segment
+    lasts a whole number of frames. None when the ramps do not fit in the segment."""
+    (rate_in, d_in), (rate_out, d_out) = ramp_in or (1.0, 0.0), ramp_out or (1.0, 0.0)
+    length = (n - 1) / fps
+    extra = d_in * (1 - rate_in) / 2 + d_out * (1 - rate_out) / 2
+    frames = max(n - 1, round((length + extra) * fps))
+    if extra > 0:
+        scale = (frames / fps - length) / extra
+        d_in, d_out = d_in * scale, d_out * scale
+    # seconds of the original segment each ramp covers
+    cover_in, cover_out = d_in * (1 + rate_in) / 2, d_out * (1 + rate_out) / 2
+    if n < 2 or cover_in + cover_out > length:
+        return None
+    t = np.arange(frames + 1) / fps
+    total = frames / fps
+
+    def ramp(u: np.ndarray, rate: float, seconds: float) -> np.ndarray:   # original seconds in u
+        x = np.clip(u / seconds, 0.0, 1.0) if seconds > 0 else np.ones_like(u)
+        return rate * u + (1 - rate) * seconds * x ** 4 * (2.5 - 3 * x + x ** 2)
+
+    tau = t - d_in * (1 - rate_in) / 2
+    head, tail = t < d_in, t > total - d_out
+    tau[head] = ramp(t[head], rate_in, d_in)
+    tau[tail] = length - ramp(total - t[tail], rate_out, d_out)
+    return np.clip(tau * fps, 0.0, n - 1)
+
+
+def resample(values: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """``values`` (n, ...) at fractional ``frames``, linearly between neighbours."""
+    lo = np.minimum(np.floor(frames).astype(int), len(values) - 2)
+    w = (frames - lo).reshape(-1, *([1] * (values.ndim - 1)))
+    return values[lo] * (1 - w) + values[lo + 1] * w
+
+
+def resample_poses(poses: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) ``poses`` at fractional ``frames``: linear position, slerp rotation."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    out = np.tile(np.eye(4), (len(frames), 1, 1))
+    out[:, :3, 3] = resample(poses[:, :3, 3], frames)
+    out[:, :3, :3] = Slerp(np.arange(len(poses)), Rotation.from_matrix(poses[:, :3, :3]))(frames).as_matrix()
+    return out
 
 
 def boundary_state(values: np.ndarray, fps: float, at_end: bool) -> tuple[np.ndarray, np.ndarray]:

@@ -15,8 +15,12 @@ lasts at least ``min_duration``; a boundary already faster than a bound raises t
 to it. When no duration fits, the trajectory's first or last frame (not a junction) gives up its
 motion first, then the boundary motion is matched only near the junctions (C2 local:
 :func:`local_profile`), then the boundary accelerations are left out (C1), then the boundary
-velocities are carried on only in part or not at all (C0, at worst the old stop at the
-junction); the trajectory's provenance lists which each junction got. The first free segment starts at the seed's first pose and
+velocities are carried on only in part or not at all (C0). A C0 junction does not stop and
+go: the object segment there is eased (its own path, resampled so that its speed ramps
+from the part the transition carries to its own, within the same acceleration and jerk
+bounds: :func:`~.poses.eased_frames`), and the junction is listed as "C0 eased". The
+trajectory's provenance lists which each junction got (``junctions``) and the segments
+eased, by index, with their frames before and after (``eased``). The first free segment starts at the seed's first pose and
 the last one ends at its last pose, so every expanded trajectory starts and ends where its
 seed did. The warm-start joints and the gripper are interpolated with a min-jerk profile.
 
@@ -27,6 +31,7 @@ joints cannot follow.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -35,7 +40,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from ..errors import AnchorDreamError
 from ..trajectory import KeyState, Segment, Trajectory
 from .base import ExpandContext
-from .poses import boundary_state, min_jerk, quintic, tcp_path
+from .poses import boundary_state, eased_frames, min_jerk, quintic, resample, resample_poses, tcp_path
 
 #: floors of the seed-derived bounds, for seeds that barely move
 MIN_ACCELERATION, MIN_JERK = 0.2, 2.0
@@ -209,11 +214,17 @@ def _attempts(open_start: bool, open_end: bool):
         yield rest if open_start else keep, rest if open_end else keep, None, kind
 
 
+class Transition(NamedTuple):
+    poses: np.ndarray            #: (n+1, 4, 4), both ends included
+    joint: str                   #: how it joins its neighbours: "C2", "C2 local", "C1", "C0", ...
+    carried: tuple[float, float]  #: the fraction of the boundary velocity carried at its start, end
+
+
 def transition(start: _Boundary, end: _Boundary, fps: float, p: StitchParams,
                motion: tuple[float, float], reachable=None, open_start: bool = False,
-               open_end: bool = False) -> tuple[np.ndarray, str]:
-    """(n+1, 4, 4) poses of the transition from ``start`` to ``end``, both included, and how
-    its junctions join: "C2" (position, velocity and acceleration continuous); "C2 local" (the
+               open_end: bool = False) -> Transition:
+    """The transition from ``start`` to ``end``: its (n+1, 4, 4) poses, both included, the
+    fractions of the boundary velocities it carries on, and how its junctions join: "C2" (position, velocity and acceleration continuous); "C2 local" (the
     same, the boundary motion matched only within a blend of the junctions: when carrying it
     over the whole move leaves the bounds or the robot's reach); "C1" (the
     boundary accelerations left out: no C2 transition kept within the bounds); "C0" (the
@@ -247,20 +258,30 @@ def transition(start: _Boundary, end: _Boundary, fps: float, p: StitchParams,
         poses[0], poses[-1] = start.pose, end.pose
         return poses
 
-    result, joint = None, "C2"
+    result = None
     for keep_start, keep_end, blend, joint in _attempts(open_start, open_end):
         keep = (keep_start, keep_end)
         found = _fewest_frames(lambda n: _fits(n, start, end, r1, jlog, fps, bounds, box, keep, blend), lo, hi)
+        carried = (keep_start[0], keep_end[0])
         if found[0] <= 1.0:
             poses = poses_of(found[2], found[3])
             if keep == ((0.0, 0.0), (0.0, 0.0)) or reachable is None or reachable(poses):
-                return poses, joint
+                return Transition(poses, joint, carried)
             continue   # carrying the boundary motion on leaves the robot's reach: carry on less
-        if result is None or found[0] < result[0]:
-            result = found
-    worst, n, xyz, rot = result
-    poses = poses_of(xyz, rot)
-    return poses, joint if worst <= 1.0 else "bounds exceeded"
+        if result is None or found[0] < result[0][0]:
+            result = (found, carried)
+    (worst, n, xyz, rot), carried = result
+    return Transition(poses_of(xyz, rot), "bounds exceeded", carried)
+
+
+def _eased(n: int, fps: float, ease_in: tuple | None, ease_out: tuple | None) -> np.ndarray | None:
+    """:func:`~.poses.eased_frames` of an n-frame segment with these ramps (rate, seconds,
+    ...), shortened (steeper, still no jump) when they do not fit it; None at worst."""
+    for scale in (1.0, 0.5, 0.25):
+        ramps = [(r[0], r[1] * scale) if r else None for r in (ease_in, ease_out)]
+        if (frames := eased_frames(n, fps, *ramps)) is not None:
+            return frames
+    return None
 
 
 class Stitch:
@@ -284,11 +305,13 @@ class Stitch:
             context.note(f"stitch: {traj.provenance.get('seed_id', traj.id)!r} has no object "
                          "segment; its path is kept as it is")
             return traj.replace(provenance=traj.with_step(self.name, self.params.model_dump()))
-        pieces: list[tuple] = []  # (path, joints, gripper, Segment fields or None for free)
+        # [path, joints, gripper, Segment or None for free, ease in, ease out]
+        pieces: list[list] = []
         last, fps, k = len(traj) - 1, traj.fps, self.params.boundary_frames
         motion = seed_motion_limits(path, traj.segments, fps)
+        acc, jerk = self.params.max_acceleration or motion[0], self.params.max_jerk or motion[1]
         joints_made: list[str] = []
-        emb, warm = context.embodiment, None
+        emb, warm, ease_next = context.embodiment, None, None
 
         def ending(seg_start: int, frame: int) -> _Boundary:    # the motion arriving at frame
             return _Boundary(path, range(max(seg_start, frame - k + 1), frame + 1), fps, at_end=True)
@@ -305,18 +328,32 @@ class Stitch:
             return emb is None or emb.ik_trajectory(sparse, q_seed=warm, frame="tcp", restarts=2,
                                                     max_joint_step=1.5).success
 
+        def ease(boundary: _Boundary, carried: float) -> tuple[float, float, int] | None:
+            # a junction whose transition carries only part of the boundary velocity (C0) would
+            # stop and go: the object segment slows to (or starts from) that part instead, along
+            # its own path, its rate ramped within the transitions' acceleration and jerk bounds
+            change = (1.0 - carried) * float(np.linalg.norm(boundary.v))
+            if change < 1e-3:
+                return None
+            return carried, 1.1 * max(1.875 * change / acc, math.sqrt(5.77 * change / jerk)), len(joints_made)
+
         def bridge(a: int, b: int, start: _Boundary, end: _Boundary, keep_a: bool, keep_b: bool) -> None:
             # keep_a / keep_b: the bridge includes frame a / b, the trajectory's first / last
-            nonlocal warm
+            nonlocal warm, ease_next
             warm = np.clip(traj.joints[a], emb.lower, emb.upper) if emb is not None else None
-            poses, joint = transition(start, end, fps, self.params, motion, reachable,
-                                      open_start=keep_a, open_end=keep_b)
-            joints_made.append(joint)
-            s = min_jerk(len(poses))
-            cut = slice(0 if keep_a else 1, len(poses) if keep_b else len(poses) - 1)
-            s, poses = s[cut], poses[cut]
-            pieces.append((poses, traj.joints[a] + s[:, None] * (traj.joints[b] - traj.joints[a]),
-                           traj.gripper[a] + s * (traj.gripper[b] - traj.gripper[a]), None))
+            made = transition(start, end, fps, self.params, motion, reachable,
+                              open_start=keep_a, open_end=keep_b)
+            eased = False
+            if not keep_a and (ramp := ease(start, made.carried[0])):
+                pieces[-1][5], eased = ramp, True
+            if not keep_b and (ease_next := ease(end, made.carried[1])):
+                eased = True
+            joints_made.append(made.joint + (" eased" if eased else ""))
+            s = min_jerk(len(made.poses))
+            cut = slice(0 if keep_a else 1, len(made.poses) if keep_b else len(made.poses) - 1)
+            s, poses = s[cut], made.poses[cut]
+            pieces.append([poses, traj.joints[a] + s[:, None] * (traj.joints[b] - traj.joints[a]),
+                           traj.gripper[a] + s * (traj.gripper[b] - traj.gripper[a]), None, None, None])
 
         def seg_of(frame: int) -> Segment:
             return next(seg for seg in traj.segments if seg.start <= frame < seg.end)
@@ -330,25 +367,39 @@ class Stitch:
                 prev = objects[i - 1]
                 bridge(prev.end - 1, seg.start, ending(prev.start, prev.end - 1),
                        starting(seg.start, seg.end), False, False)
-            pieces.append((path[seg.start:seg.end], traj.joints[seg.start:seg.end],
-                           traj.gripper[seg.start:seg.end], seg))
+            pieces.append([path[seg.start:seg.end], traj.joints[seg.start:seg.end],
+                           traj.gripper[seg.start:seg.end], seg, ease_next, None])
+            ease_next = None
         if objects[-1].end - 1 < last:
             final = seg_of(last)
             bridge(objects[-1].end - 1, last, ending(objects[-1].start, objects[-1].end - 1),
                    ending(final.start, last), False, True)
 
-        paths, joints, grip, new_segs, keys = [], [], [], [], []
+        paths, joints, grip, new_segs, keys, eased_segments = [], [], [], [], [], []
         cursor = 0
-        for piece_path, piece_joints, piece_grip, seg in pieces:
+        for piece_path, piece_joints, piece_grip, seg, ease_in, ease_out in pieces:
             n = len(piece_path)
             if n == 0:
                 continue
+            at = np.arange(n, dtype=float)   # the frame of the piece each new frame samples
+            if ease_in or ease_out:
+                eased = _eased(n, fps, ease_in, ease_out)
+                if eased is None:   # then the junction is not listed as eased
+                    for r in (ease_in, ease_out):
+                        if r:
+                            joints_made[r[2]] = joints_made[r[2]].removesuffix(" eased")
+                else:
+                    eased_segments.append({"segment": len(new_segs), "frames": [n, len(eased)]})
+                    at, n = eased, len(eased)
+                    piece_path, piece_joints = resample_poses(piece_path, at), resample(piece_joints, at)
+                    piece_grip = resample(piece_grip, at)
             if seg is None:
                 new_segs.append(Segment(cursor, cursor + n, "free"))
             else:
                 new_segs.append(Segment(cursor, cursor + n, "object", seg.object, seg.source,
                                         seg.source_start))
-                keys += [KeyState(k.frame - seg.start + cursor, k.name, k.object_pose, k.object)
+                keys += [KeyState(int(np.argmin(np.abs(at - (k.frame - seg.start)))) + cursor, k.name,
+                                  k.object_pose, k.object)
                          for k in traj.key_states if seg.start <= k.frame < seg.end]
             paths.append(piece_path)
             joints.append(piece_joints)
@@ -356,7 +407,7 @@ class Stitch:
             cursor += n
         params = {**self.params.model_dump(),
                   "seed_motion": {"acceleration_p99": round(motion[0], 4), "jerk_p99": round(motion[1], 4)},
-                  "junctions": joints_made}
+                  "junctions": joints_made, "eased": eased_segments}
         return traj.replace(joints=np.concatenate(joints), gripper=np.concatenate(grip),
                             ee_path=np.concatenate(paths), segments=new_segs, key_states=keys,
                             provenance=traj.with_step(self.name, params))
