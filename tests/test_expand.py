@@ -118,6 +118,23 @@ def test_expanded_key_states_lie_within_the_requested_range(expanded):
             assert abs(turn) <= YAW + 1e-9
 
 
+def test_the_paths_picture_draws_every_expanded_path_in_both_views(expanded, piper, tmp_path):
+    from PIL import Image
+
+    from anchordream.expand.plot import plot_paths
+
+    _, trajectories, seeds, _ = expanded
+
+    def inked(expanded_paths):   # pixels that are not white, in the left and the right view
+        image = np.asarray(Image.open(plot_paths(list(seeds.values()), expanded_paths, piper,
+                                                 tmp_path / "paths.png")).convert("L"))
+        half = image.shape[1] // 2
+        return (image[:, :half] < 250).sum(), (image[:, half:] < 250).sum()
+
+    seeds_only, with_expanded = inked([]), inked(trajectories)
+    assert with_expanded[0] > seeds_only[0] and with_expanded[1] > seeds_only[1]
+
+
 def test_object_segments_keep_their_pose_relative_to_the_moved_object(expanded, piper):
     _, trajectories, seeds, _ = expanded
     checked = 0
