@@ -18,7 +18,9 @@ MuJoCo's id colours, so it is off by default.
 
 from __future__ import annotations
 
+import atexit
 import warnings
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +69,30 @@ def load_model(path: Path) -> mujoco.MjModel:
         # texture coordinates are never used: the robot is drawn in its material colours
         warnings.filterwarnings("ignore", message=".*texture coordinate")
         return mujoco.MjModel.from_xml_path(str(path))
+
+
+#: renderers holding a GL context: closed at exit, while the GL modules are still there (an
+#: EGL context left to the garbage collector at interpreter teardown prints an AttributeError).
+#: The handler is registered after the first context is made: mujoco's EGL backend registers
+#: eglTerminate then, and exit handlers run last-registered first
+_LIVE: weakref.WeakSet = weakref.WeakSet()
+_closing_at_exit = False
+
+
+def _close_live_renderers() -> None:
+    for renderer in list(_LIVE):
+        try:
+            renderer.close()
+        except Exception:  # a GL library already gone: nothing left to free
+            pass
+
+
+def _track(renderer) -> None:
+    global _closing_at_exit
+    _LIVE.add(renderer)
+    if not _closing_at_exit:
+        atexit.register(_close_live_renderers)
+        _closing_at_exit = True
 
 
 class MujocoRenderer(Renderer):
@@ -151,6 +177,7 @@ class MujocoRenderer(Renderer):
                 f"cannot create a headless OpenGL context ({type(exc).__name__}: {exc}); on a CPU "
                 "install libegl-mesa0 or libosmesa6 (apt-get install), or choose one with "
                 "ANCHORDREAM_GL=egl|osmesa") from None
+        _track(self)
         self._context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
         self._buffer_size = (self.model.vis.global_.offwidth, self.model.vis.global_.offheight)
@@ -169,6 +196,7 @@ class MujocoRenderer(Renderer):
     def close(self) -> None:
         self._free_gl()
         self._buffer_size = (0, 0)
+        _LIVE.discard(self)
 
     # -- engine steps ----------------------------------------------------------------------
     def _set_configuration(self, arm: np.ndarray, fingers: np.ndarray) -> None:
