@@ -29,26 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-MANIFEST = """\
-version: 1
-name: bench-expand
-seed: {{reader: lerobot, path: {seed}}}
-embodiment: {{name: {robot}}}
-expand:
-  per_seed: {per_seed}
-  seed: 0
-  operators:
-    - name: segment
-    - name: perturb_keystates
-      params: {{range: {range}, yaw: 0.3}}
-    - name: stitch
-    - name: ik
-    - name: retime
-    - name: feasibility
-execution: {{executor: process, workers: {workers}}}
-output: {{path: {out}}}
-"""
+from manifests import write_expansion_manifest
 
 FPS = {"scripted": 15, "teleop": 30}
 
@@ -67,9 +48,9 @@ def measure(robot: str, style: str, span: float, args, tmp: Path) -> dict:
     if not seed.exists():
         make_seed_data(seed, episodes=args.seeds, seed=0, fps=FPS[style], style=style, robot=robot)
     out = tmp / f"out-{name}-{span}"
-    path = tmp / f"{name}-{span}.yaml"
-    path.write_text(MANIFEST.format(seed=seed, robot=robot, per_seed=args.per_seed, range=span,
-                                    workers=args.workers, out=out))
+    path = write_expansion_manifest(tmp / f"{name}-{span}.yaml", name="bench-expand", reader="lerobot",
+                                    seed=seed, robot=robot, per_seed=args.per_seed,
+                                    perturb={"range": span, "yaw": 0.3}, workers=args.workers, out=out)
     started = time.perf_counter()
     report = expand(RunContext.from_manifest(load_manifest(path)))
     wall = time.perf_counter() - started

@@ -6,7 +6,7 @@
 Per task: the scripted policy records ``--seeds`` successful demos (robomimic HDF5, no
 cameras; its success rate over the seeds it tried is printed); the project's expand stage
 runs on them through a manifest (segment -> perturb_keystates +/-range -> stitch -> ik ->
-feasibility, the table plane at the task's table in the base frame); every accepted
+retime -> feasibility, the table plane at the task's table in the base frame); every accepted
 trajectory is replayed in its task with its objects placed at its perturbed key states
 (anchordream_robosuite.evaluate) and counted successful when the task's success check
 holds. Fixtures are not moved: PickPlaceCan perturbs the can (object0), not its bin.
@@ -29,25 +29,7 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-MANIFEST = """\
-version: 1
-name: robosuite-{task}
-seed: {{reader: robomimic, path: {seed}}}
-embodiment: {{name: panda}}
-expand:
-  per_seed: {per_seed}
-  seed: 0
-  operators:
-    - name: segment
-    - name: perturb_keystates
-      params: {{range: {range}, objects: {objects}}}
-    - name: stitch
-    - name: ik
-    - name: feasibility
-      params: {{table_height: {table:.4f}}}
-execution: {{executor: process, workers: {workers}}}
-output: {{path: {out}}}
-"""
+from manifests import write_expansion_manifest  # noqa: E402
 
 #: MimicGen's data generation success rates (Mandlekar et al., CoRL 2023, arXiv 2310.17596,
 #: the appendix's data generation results), task -> (MimicGen task, percent). The figures were
@@ -84,11 +66,11 @@ def run_task(task: str, args, root: Path) -> dict:
     started = time.perf_counter()
     rec = record(task, folder / "seed", episodes=args.seeds, cameras=(), lerobot=False, log=lambda *_: None)
     t_record = time.perf_counter() - started
-    manifest = folder / "manifest.yaml"
-    manifest.write_text(MANIFEST.format(
-        task=task, seed=rec["outputs"]["robomimic"], per_seed=args.per_seed, range=args.range,
-        objects=json.dumps(list(task_spec(task).movable)), table=table_height(task),
-        workers=args.workers, out=folder / "out"))
+    manifest = write_expansion_manifest(
+        folder / "manifest.yaml", name=f"robosuite-{task}", reader="robomimic",
+        seed=rec["outputs"]["robomimic"], robot="panda", per_seed=args.per_seed,
+        perturb={"range": args.range, "objects": list(task_spec(task).movable)},
+        feasibility={"table_height": table_height(task)}, workers=args.workers, out=folder / "out")
     started = time.perf_counter()
     run = RunContext.from_manifest(load_manifest(manifest))
     try:
