@@ -223,7 +223,7 @@ def test_a_local_junction_matches_the_boundary_motion_and_stays_near_the_straigh
     assert np.linalg.norm(xyz - line, axis=1).max() <= 0.25 * np.linalg.norm(v1) * blend
 
 
-def test_a_junction_the_robot_cannot_follow_whole_is_joined_locally_not_stopped():
+def test_a_junction_the_robot_cannot_follow_whole_carries_its_motion_in_part_else_locally():
     from anchordream.expand.stitch import StitchParams, _Boundary, transition
 
     fps, n = 30.0, 20
@@ -238,18 +238,24 @@ def test_a_junction_the_robot_cannot_follow_whole_is_joined_locally_not_stopped(
     end = _Boundary(down, range(0, 5), fps, at_end=False)
     line_a, line_b = start.pose[:3, 3], end.pose[:3, 3]
 
-    def near_the_line(poses):   # a workspace that ends 2 cm from the straight path
-        p = poses[:, :3, 3] - line_a
-        d = line_b - line_a
-        off = p - np.outer(p @ d / (d @ d), d)
-        return np.linalg.norm(off, axis=1).max() <= 0.02
+    def within(reach):   # a workspace that ends `reach` metres from the straight path
+        def near_the_line(poses):
+            p = poses[:, :3, 3] - line_a
+            d = line_b - line_a
+            return np.linalg.norm(p - np.outer(p @ d / (d @ d), d), axis=1).max() <= reach
+        return near_the_line
 
     params, motion = StitchParams(), (2.0, 40.0)
-    whole = transition(start, end, fps, params, motion).joint
-    poses, joined, carried = transition(start, end, fps, params, motion, near_the_line)
-    assert carried == (1.0, 1.0)
-    assert whole == "C2" and joined == "C2 local"
-    # the junction keeps its motion: no stop
+    assert transition(start, end, fps, params, motion).joint == "C2"
+    # 2 cm of room: the lift goes on over the whole move, at a quarter of its speed (the
+    # segments are eased to it: the held object keeps rising, as the seed's did)
+    poses, joined, carried = transition(start, end, fps, params, motion, within(0.02))
+    assert (joined, carried) == ("C0", (0.25, 0.25))
+    v = np.diff(poses[:, :3, 3], axis=0) * fps
+    assert np.linalg.norm(v[-1] - 0.25 * end.v) < 0.02 and np.linalg.norm(v[0] - 0.25 * start.v) < 0.02
+    # 1 cm: not even that; the whole motion is matched near the junctions only, not stopped
+    poses, joined, carried = transition(start, end, fps, params, motion, within(0.01))
+    assert (joined, carried) == ("C2 local", (1.0, 1.0))
     v = np.diff(poses[:, :3, 3], axis=0) * fps
     assert np.linalg.norm(v[-1] - end.v) < 0.02 and np.linalg.norm(v[0] - start.v) < 0.02
 

@@ -12,10 +12,15 @@ turn rate within ``max_turn_rate``, its acceleration and jerk within ``max_accel
 and ``max_jerk`` (by default the seed's own 99th percentiles, measured on its smoothed path
 inside its segments) and its path within ``max_overshoot`` of the box of its two ends, and
 lasts at least ``min_duration``; a boundary already faster than a bound raises that bound
-to it. When no duration fits, the trajectory's first or last frame (not a junction) gives up its
-motion first, then the boundary motion is matched only near the junctions (C2 local:
-:func:`local_profile`), then the boundary accelerations are left out (C1), then the boundary
-velocities are carried on only in part or not at all (C0). A C0 junction does not stop and
+to it. When no duration fits (or the robot cannot follow it), the trajectory's first or last
+frame (not a junction) gives up its motion first, then the boundary accelerations are left out
+(C1), then the boundary velocities are carried on over the whole move at a half or a quarter
+(C0), then the boundary motion is matched only near the junctions (C2 local:
+:func:`local_profile`), and last the transition goes from rest to rest (C0). Carrying the
+motion on over the whole move, even in part, comes first because a held object then keeps
+rising as the seed's did: matched only near the junction, a lift flattens into a near-straight
+line, which on robosuite's PickPlaceCan cut through the bin's wall (replayed task success 93%
+-> 13% when local junctions came before C1 and C0). A C0 junction does not stop and
 go: the object segment there is eased (its own path, resampled so that its speed ramps
 from the part the transition carries to its own, within the same acceleration and jerk
 bounds: :func:`~.poses.eased_frames`), and the junction is listed as "C0 eased". The
@@ -200,18 +205,20 @@ def _fewest_frames(evaluate, lo: int, hi: int):
 
 
 def _attempts(open_start: bool, open_end: bool):
-    """(keep at the start, keep at the end, kind) in the order tried: the motion carried on at
-    both ends; then an open end (the trajectory's first or last frame: no junction there) from
-    or to rest; then, at the junctions, the accelerations left out (C1), and the velocities
-    carried on at a half, a quarter, else not at all (C0)."""
+    """(keep at the start, keep at the end, blend, kind) in the order tried: the motion
+    carried on at both ends; then an open end (the trajectory's first or last frame: no
+    junction there) from or to rest; then, at the junctions, the accelerations left out (C1)
+    and the velocities carried on at a half or a quarter (C0), all over the whole move; then
+    the motion matched within a blend of the junctions (C2 local); last, rest to rest (C0)."""
     rest, full = (0.0, 0.0), (1.0, 1.0)
     yield full, full, None, "C2"
     if open_start or open_end:
         yield rest if open_start else full, rest if open_end else full, None, "C2"
+    for keep, kind in (((1.0, 0.0), "C1"), ((0.5, 0.0), "C0"), ((0.25, 0.0), "C0")):
+        yield rest if open_start else keep, rest if open_end else keep, None, kind
     for blend in BLENDS:
         yield rest if open_start else full, rest if open_end else full, blend, "C2 local"
-    for keep, kind in (((1.0, 0.0), "C1"), ((0.5, 0.0), "C0"), ((0.25, 0.0), "C0"), (rest, "C0")):
-        yield rest if open_start else keep, rest if open_end else keep, None, kind
+    yield rest, rest, None, "C0"
 
 
 class Transition(NamedTuple):
@@ -224,14 +231,14 @@ def transition(start: _Boundary, end: _Boundary, fps: float, p: StitchParams,
                motion: tuple[float, float], reachable=None, open_start: bool = False,
                open_end: bool = False) -> Transition:
     """The transition from ``start`` to ``end``: its (n+1, 4, 4) poses, both included, the
-    fractions of the boundary velocities it carries on, and how its junctions join: "C2" (position, velocity and acceleration continuous); "C2 local" (the
-    same, the boundary motion matched only within a blend of the junctions: when carrying it
-    over the whole move leaves the bounds or the robot's reach); "C1" (the
-    boundary accelerations left out: no C2 transition kept within the bounds); "C0" (the
-    boundary velocities carried on at a half, a quarter, else from rest to rest, the last
-    resort: the boundary motion could not be carried on within the bounds, e.g. a fast lift
-    with no room above it); "bounds exceeded" (the closest to the bounds, when not even that
-    fits). ``open_start`` / ``open_end``: that end is the trajectory's first / last frame, not
+    fractions of the boundary velocities it carries on, and how its junctions join: "C2"
+    (position, velocity and acceleration continuous); "C1" (the boundary accelerations left
+    out: no C2 transition kept within the bounds or the robot's reach); "C0" (the boundary
+    velocities carried on at a half or a quarter, e.g. a fast lift with little room above
+    it); "C2 local" (the boundary motion matched only within a blend of the junctions, when
+    even a quarter of it carried over the whole move leaves the bounds or the reach); "C0"
+    with nothing carried (rest to rest, the last resort); "bounds exceeded" (the closest to
+    the bounds, when not even that fits). ``open_start`` / ``open_end``: that end is the trajectory's first / last frame, not
     a junction, and gives up its motion first (a seed whose recording starts in motion then
     starts the expanded one at rest)."""
     r1 = pin.log3(start.pose[:3, :3].T @ end.pose[:3, :3])
