@@ -39,20 +39,6 @@ from manifests import write_expansion_manifest  # noqa: E402
 MIMICGEN = {"Lift": ("(no Lift task)", None), "Stack": ("Stack D0", None), "PickPlaceCan": ("Pick Place D0", None)}
 
 
-def table_height(task: str) -> float:
-    """The table plane (z) in the Panda's base frame."""
-    import numpy as np
-
-    from anchordream_robosuite.scene import base_pose, make_env
-
-    env = make_env(task)
-    env.reset()
-    top = float(env.table_offset[2]) if hasattr(env, "table_offset") else float(env.bin1_pos[2])
-    z = top - float(base_pose(env)[2, 3])
-    env.close()
-    return float(np.round(z, 4))
-
-
 def run_task(task: str, args, root: Path) -> dict:
     from anchordream.config import load_manifest
     from anchordream.stages import RunContext
@@ -60,7 +46,7 @@ def run_task(task: str, args, root: Path) -> dict:
     from anchordream.trajectory import load_trajectories
     from anchordream_robosuite.evaluate import evaluate
     from anchordream_robosuite.record import record
-    from anchordream_robosuite.scene import task_spec
+    from anchordream_robosuite.scene import table_height, task_spec
 
     folder = root / task
     started = time.perf_counter()

@@ -350,12 +350,11 @@ class Stitch:
             warm = np.clip(traj.joints[a], emb.lower, emb.upper) if emb is not None else None
             made = transition(start, end, fps, self.params, motion, reachable,
                               open_start=keep_a, open_end=keep_b)
-            eased = False
-            if not keep_a and (ramp := ease(start, made.carried[0])):
-                pieces[-1][5], eased = ramp, True
-            if not keep_b and (ease_next := ease(end, made.carried[1])):
-                eased = True
-            joints_made.append(made.joint + (" eased" if eased else ""))
+            if not keep_a:
+                pieces[-1][5] = ease(start, made.carried[0])
+            if not keep_b:
+                ease_next = ease(end, made.carried[1])
+            joints_made.append(made.joint)
             s = min_jerk(len(made.poses))
             cut = slice(0 if keep_a else 1, len(made.poses) if keep_b else len(made.poses) - 1)
             s, poses = s[cut], made.poses[cut]
@@ -383,6 +382,7 @@ class Stitch:
                    ending(final.start, last), False, True)
 
         paths, joints, grip, new_segs, keys, eased_segments = [], [], [], [], [], []
+        eased_junctions: set[int] = set()   # bridges (by index) with a segment eased beside them
         cursor = 0
         for piece_path, piece_joints, piece_grip, seg, ease_in, ease_out in pieces:
             n = len(piece_path)
@@ -391,11 +391,8 @@ class Stitch:
             at = np.arange(n, dtype=float)   # the frame of the piece each new frame samples
             if ease_in or ease_out:
                 eased = _eased(n, fps, ease_in, ease_out)
-                if eased is None:   # then the junction is not listed as eased
-                    for r in (ease_in, ease_out):
-                        if r:
-                            joints_made[r[2]] = joints_made[r[2]].removesuffix(" eased")
-                else:
+                if eased is not None:
+                    eased_junctions.update(r[2] for r in (ease_in, ease_out) if r)
                     eased_segments.append({"segment": len(new_segs), "frames": [n, len(eased)]})
                     at, n = eased, len(eased)
                     piece_path, piece_joints = resample_poses(piece_path, at), resample(piece_joints, at)
@@ -414,7 +411,8 @@ class Stitch:
             cursor += n
         params = {**self.params.model_dump(),
                   "seed_motion": {"acceleration_p99": round(motion[0], 4), "jerk_p99": round(motion[1], 4)},
-                  "junctions": joints_made, "eased": eased_segments}
+                  "junctions": [j + (" eased" if i in eased_junctions else "") for i, j in enumerate(joints_made)],
+                  "eased": eased_segments}
         return traj.replace(joints=np.concatenate(joints), gripper=np.concatenate(grip),
                             ee_path=np.concatenate(paths), segments=new_segs, key_states=keys,
                             provenance=traj.with_step(self.name, params))

@@ -249,12 +249,16 @@ class Embodiment:
         options = self._with_ik_defaults(self._check_options("ik", options))
         return self.kinematics.reachable(self._check_target(T), self.home, frame, **options)
 
+    def _table(self, table_height: float | None | str) -> float | None:
+        """The table plane z: the descriptor's for ``"default"``; None: no table."""
+        return self.descriptor.collision.table_height if table_height == "default" else table_height
+
     def collisions(self, q: Any, gripper_width: float = 0.0, table_height: float | None | str = "default"
                    ) -> list[tuple[str, str]]:
         """Link pairs in contact (``"table"`` for the table plane) at ``q``; empty if free."""
         q = self.check_configuration(q)
         fingers = self.finger_positions(gripper_width)
-        height = self.descriptor.collision.table_height if table_height == "default" else table_height
+        height = self._table(table_height)
         return self.kinematics.collisions(q, fingers, height)
 
     def collisions_along(self, q: Any, gripper_width: Any = 0.0, table_height: float | None | str = "default",
@@ -272,12 +276,11 @@ class Embodiment:
             t = int(np.argmax(bad))
             raise EmbodimentError(f"{self.name}: gripper opening {widths[t]} m at step {t} is outside "
                                   f"[0, {self.max_opening}] m")
-        fingers = np.stack([self.finger_positions(w) for w in np.unique(widths)]) if len(q) else None
-        index = {w: i for i, w in enumerate(np.unique(widths))}
-        height = self.descriptor.collision.table_height if table_height == "default" else table_height
+        fingers = {w: self.finger_positions(w) for w in np.unique(widths)}
+        height = self._table(table_height)
         found: dict[int, list[tuple[str, str]]] = {}
         for t in range(len(q)) if frames is None else frames:
-            pairs = self.kinematics.collisions(q[t], fingers[index[widths[t]]], height)
+            pairs = self.kinematics.collisions(q[t], fingers[widths[t]], height)
             if pairs:
                 found[int(t)] = pairs
                 if first:
@@ -287,5 +290,5 @@ class Embodiment:
     def in_collision(self, q: Any, gripper_width: float = 0.0, table_height: float | None | str = "default") -> bool:
         q = self.check_configuration(q)
         fingers = self.finger_positions(gripper_width)
-        height = self.descriptor.collision.table_height if table_height == "default" else table_height
+        height = self._table(table_height)
         return self.kinematics.in_collision(q, fingers, height)

@@ -57,6 +57,12 @@ def task_spec(name: str) -> TaskSpec:
 
 
 def import_robosuite():
+    # robosuite imports mujoco, which binds its GL platform then; and once Mesa's llvmpipe has
+    # drawn in the process, a later import of triton (torch's, through the LeRobot writer's
+    # torchvision) kills it: the project's GL selection sets both in order, as for our renderers
+    from anchordream.gl import select_gl_backend
+
+    select_gl_backend()
     try:
         from robosuite import macros
     except ImportError as exc:
@@ -125,6 +131,16 @@ def _body_pose(env, body: str) -> np.ndarray:
 def base_pose(env) -> np.ndarray:
     """``T_world_base``: the Panda's ``link0`` in robosuite's world."""
     return _body_pose(env, BASE_BODY)
+
+
+def table_height(task: str) -> float:
+    """The task's table plane (z, metres) in the Panda's base frame, for the feasibility check."""
+    env = make_env(task)
+    env.reset()
+    top = float(env.table_offset[2]) if hasattr(env, "table_offset") else float(env.bin1_pos[2])
+    z = top - float(base_pose(env)[2, 3])
+    env.close()
+    return float(np.round(z, 4))
 
 
 def to_base(env, T_world: np.ndarray) -> np.ndarray:

@@ -89,25 +89,29 @@ def test_expanded_pick_and_place_clears_the_bin_wall(tmp_path):
     # PickPlaceCan carries the can over its bin's wall: transitions that let the lift flatten
     # into a near-straight line (local junctions tried before the partial ones) cut through
     # the wall, and the replayed success fell from 93% to 13% (30 expansions of 10 seeds)
-    import sys
-    from pathlib import Path
-
     from anchordream.config import load_manifest
     from anchordream.stages import RunContext
     from anchordream.stages.expand import expand
     from anchordream.trajectory import load_trajectories
     from anchordream_robosuite.evaluate import evaluate
     from anchordream_robosuite.record import record
-
-    sys.path.insert(0, str(Path(__file__).parents[3] / "benchmarks"))
-    from manifests import write_expansion_manifest
-    from robosuite_success import table_height
+    from anchordream_robosuite.scene import table_height
 
     rec = record("PickPlaceCan", tmp_path / "seed", episodes=3, cameras=(), lerobot=False, log=lambda *_: None)
-    path = write_expansion_manifest(
-        tmp_path / "m.yaml", name="pick-place", reader="robomimic", seed=rec["outputs"]["robomimic"],
-        robot="panda", per_seed=2, perturb={"range": 0.05, "objects": ["object0"]},
-        feasibility={"table_height": table_height("PickPlaceCan")}, workers=1, out=tmp_path / "out")
+    manifest = {
+        "version": 1, "name": "pick-place",
+        "seed": {"reader": "robomimic", "path": str(rec["outputs"]["robomimic"])},
+        "embodiment": {"name": "panda"},
+        "expand": {"per_seed": 2, "seed": 0, "operators": [
+            {"name": "segment"},
+            {"name": "perturb_keystates", "params": {"range": 0.05, "objects": ["object0"]}},
+            {"name": "stitch"}, {"name": "ik"}, {"name": "retime"},
+            {"name": "feasibility", "params": {"table_height": table_height("PickPlaceCan")}}]},
+        "execution": {"executor": "serial"},
+        "output": {"path": str(tmp_path / "out")},
+    }
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(manifest))
     report = expand(RunContext.from_manifest(load_manifest(path)))
     assert report["accepted"] == 6, report["rejected"]
     seeds = {t.id: t for t in load_trajectories(tmp_path / "out" / "expand" / "seeds")}
