@@ -17,6 +17,13 @@ demos that succeed, writing into the output folder:
   :mod:`anchordream_robosuite.cameras`), for a manifest's ``cameras`` entries;
 - ``record.json``: attempts, successes and the success rate.
 
+``--placement-range 0.1`` places the objects within +-10 cm of the table centre (robosuite's
+``UniformRandomSampler``; Lift's own range is +-3 cm), so that seeds span the positions an
+expansion of +-10 cm asks for. ``--every 4`` keeps every 4th control step in the LeRobot
+dataset (5 fps at robosuite's 20 Hz control): a video model then sees a whole pick in a short
+window. Its ``action`` is then the OSC command summed over the 4 steps (the position and rotation
+deltas, to first order; the gripper command of the last). The HDF5 file keeps every step.
+
 Images are stored upright (rows top-down), not in robosuite's default OpenGL order.
 """
 
@@ -119,14 +126,26 @@ def write_robomimic(path: Path, episodes: list[dict], args: dict, model_xml: str
     tmp.replace(path)
 
 
-def lerobot_episodes(episodes: list[dict], task: str) -> list[dict]:
+def strided_actions(actions: np.ndarray, every: int) -> np.ndarray:
+    """OSC actions (T, 7) over runs of ``every`` steps: deltas summed, the last gripper command."""
+    if every == 1:
+        return actions
+    out = []
+    for start in range(0, len(actions), every):
+        run = actions[start:start + every]
+        out.append(np.r_[run[:, :6].sum(0), run[-1, 6]])
+    return np.stack(out)
+
+
+def lerobot_episodes(episodes: list[dict], task: str, every: int = 1) -> list[dict]:
     out = []
     for ep in episodes:
-        steps = ep["steps"]
+        steps = ep["steps"][::every]
         state = np.stack([np.r_[robot_state(s["obs"])[0], robot_state(s["obs"])[1]] for s in steps])
+        actions = strided_actions(np.stack([s["action"] for s in ep["steps"]]), every)
         out.append({
             "videos": {cam: np.stack([s["obs"][f"{cam}_image"] for s in steps]) for cam in ep["cameras"]},
-            "state": state.astype(np.float32), "action": np.stack([s["action"] for s in steps]).astype(np.float32),
+            "state": state.astype(np.float32), "action": actions.astype(np.float32),
             "task": task_spec(task).text,
             "state_names": [f"panda_joint{i}" for i in range(1, 8)] + ["gripper_opening"],
             "action_names": ["dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper"],
@@ -136,17 +155,22 @@ def lerobot_episodes(episodes: list[dict], task: str) -> list[dict]:
 
 def record(task: str, out: str | Path, *, episodes: int = 10, seed: int = 0, cameras=DEFAULT_CAMERAS,
            width: int = 128, height: int = 128, lerobot: bool = True, max_attempts: int | None = None,
-           log=print) -> dict:
-    """Record ``episodes`` successful scripted demos of ``task`` into ``out``; returns the summary."""
+           placement_range: float | None = None, every: int = 1, log=print) -> dict:
+    """Record ``episodes`` successful scripted demos of ``task`` into ``out``; returns the summary.
+    ``placement_range``: the objects' placement half range (metres; None: the task's own);
+    ``every``: the LeRobot dataset keeps every ``every``-th control step."""
     from .cameras import write_calibrations
 
     task_spec(task)
+    if every < 1 or CONTROL_FREQ % every:
+        raise AnchorDreamError(f"--every {every} must divide the {CONTROL_FREQ} Hz control rate "
+                               "(a LeRobot dataset needs a whole fps): use 1, 2, 4, 5, 10 or 20")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cameras = list(cameras)
     if lerobot and not cameras:
         raise AnchorDreamError("a LeRobot dataset needs camera videos; name --cameras or pass --no-lerobot")
-    env = make_env(task, cameras=cameras, width=width, height=height)
+    env = make_env(task, cameras=cameras, width=width, height=height, placement_range=placement_range)
     kept, attempts = [], []
     limit = max_attempts if max_attempts is not None else 2 * episodes
     s = seed
@@ -160,7 +184,10 @@ def record(task: str, out: str | Path, *, episodes: int = 10, seed: int = 0, cam
     if not kept:
         raise AnchorDreamError(f"the scripted policy failed all {len(attempts)} {task} attempts; nothing recorded")
     hdf5 = out / f"{task}.hdf5"
-    write_robomimic(hdf5, kept, env_args(task, cameras, width, height), env.sim.model.get_xml())
+    args = env_args(task, cameras, width, height)
+    if placement_range is not None:
+        args["placement_range"] = placement_range   # not an env kwarg: the sampler is an object
+    write_robomimic(hdf5, kept, args, env.sim.model.get_xml())
     written = {"robomimic": str(hdf5)}
     if cameras:
         write_calibrations(env, cameras, width, height, out / "cameras")
@@ -169,11 +196,13 @@ def record(task: str, out: str | Path, *, episodes: int = 10, seed: int = 0, cam
         from anchordream.plugins import get_manager
 
         writer = get_manager().create("dataset_writer", "lerobot", overwrite=True)
-        writer.write(out / "lerobot", lerobot_episodes(kept, task), CONTROL_FREQ, robot_type="panda")
+        writer.write(out / "lerobot", lerobot_episodes(kept, task, every), CONTROL_FREQ // every,
+                     robot_type="panda")
         written["lerobot"] = str(out / "lerobot")
     env.close()
     successes = sum(a["success"] for a in attempts)
-    summary = {"task": task, "attempts": attempts, "recorded": len(kept),
+    summary = {"task": task, "attempts": attempts, "recorded": len(kept), "placement_range": placement_range,
+               "fps": CONTROL_FREQ // every,
                "success_rate": successes / len(attempts), "outputs": written}
     (out / "record.json").write_text(json.dumps(summary, indent=2))
     return summary
@@ -190,10 +219,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--width", type=int, default=128)
     parser.add_argument("--height", type=int, default=128)
     parser.add_argument("--no-lerobot", action="store_true", help="write the robomimic HDF5 file only")
+    parser.add_argument("--placement-range", type=float, default=None,
+                        help="place the objects within +-this many metres of the table centre (Lift's own: 0.03)")
+    parser.add_argument("--every", type=int, default=1,
+                        help="keep every N-th control step in the LeRobot dataset (4: 5 fps)")
     args = parser.parse_args(argv)
     try:
         summary = record(args.task, args.out, episodes=args.episodes, seed=args.seed, cameras=args.cameras,
-                         width=args.width, height=args.height, lerobot=not args.no_lerobot)
+                         width=args.width, height=args.height, lerobot=not args.no_lerobot,
+                         placement_range=args.placement_range, every=args.every)
     except AnchorDreamError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

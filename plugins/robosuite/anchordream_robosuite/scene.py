@@ -93,15 +93,43 @@ def controller_config(kind: str) -> dict:
     return config
 
 
+#: the table top's centre in robosuite's world for the tasks whose objects a placement range moves
+#: (Lift's and Stack's ``table_offset``: a 0.8 m table)
+TABLE_CENTRE = {"Lift": (0.0, 0.0, 0.8), "Stack": (0.0, 0.0, 0.8)}
+#: robosuite's own placement ranges (half widths, metres) of those tasks
+DEFAULT_PLACEMENT = {"Lift": 0.03, "Stack": 0.08}
+
+
+def placement_sampler(task: str, half_range: float):
+    """robosuite's ``UniformRandomSampler`` placing the task's objects within +-``half_range`` of
+    the table centre (x and y), any yaw: the task's own sampler with a wider (or narrower) range."""
+    if task not in TABLE_CENTRE:
+        raise AnchorDreamError(f"a placement range is for {', '.join(TABLE_CENTRE)}; {task} places its "
+                               "objects in bins")
+    if not 0 < half_range <= 0.3:
+        raise AnchorDreamError(f"placement range {half_range} m must be in (0, 0.3]: half the table's side")
+    import_robosuite()
+    from robosuite.utils.placement_samplers import UniformRandomSampler
+
+    return UniformRandomSampler(name="ObjectSampler", x_range=[-half_range, half_range],
+                                y_range=[-half_range, half_range], rotation=None,
+                                ensure_object_boundary_in_range=False, ensure_valid_placement=True,
+                                reference_pos=TABLE_CENTRE[task], z_offset=0.01)
+
+
 def make_env(task: str, *, cameras: list[str] = (), width: int = 128, height: int = 128,
-             controller: str = "osc", segmentation: bool = False, seed: int | None = None):
+             controller: str = "osc", segmentation: bool = False, seed: int | None = None,
+             placement_range: float | None = None):
     """A robosuite environment of ``task`` with a Panda, rendering ``cameras`` offscreen;
-    ``seed`` makes its resets (object placement, the arm's initial noise) repeatable."""
+    ``seed`` makes its resets (object placement, the arm's initial noise) repeatable;
+    ``placement_range`` (metres) widens where its resets place the objects (:func:`placement_sampler`)."""
     suite = import_robosuite()
     spec = task_spec(task)
     kwargs = dict(robots="Panda", controller_configs=controller_config(controller), has_renderer=False,
                   has_offscreen_renderer=bool(cameras), use_camera_obs=bool(cameras),
                   control_freq=CONTROL_FREQ, ignore_done=True, reward_shaping=False, seed=seed, **spec.kwargs)
+    if placement_range is not None:
+        kwargs["placement_initializer"] = placement_sampler(task, placement_range)
     if cameras:
         kwargs.update(camera_names=list(cameras), camera_heights=height, camera_widths=width)
         if segmentation:
