@@ -4,6 +4,10 @@
 robot's when its body (``geom_bodyid``) is named ``robot0_*`` (the arm) or ``gripper0_*``
 (the hand and fingers). robosuite's "robot" segmentation level returned other ids in our
 runs, so the mapping is done here. The mount (``fixed_mount0_*``) is not the robot.
+
+:func:`label_image` extends the mapping to the task's objects, for the replay's truth: 0
+nothing, 1 the robot, 2.. one label per object, a geom being an object's when its body's
+name starts with the object's robosuite name (``cube`` owns ``cube_main``).
 """
 
 from __future__ import annotations
@@ -20,11 +24,36 @@ def robot_geoms(env) -> np.ndarray:
     return np.array([n.startswith(ROBOT_PREFIXES) for n in names], dtype=bool)
 
 
+def object_body(body: str) -> str:
+    """A robosuite object's name from its main body's (``cubeA_main`` -> ``cubeA``)."""
+    return body.removesuffix("_main")
+
+
+def geom_labels(env, objects) -> np.ndarray:
+    """uint8 label per geom id: 1 the Panda's (:func:`robot_geoms`), 2 + i the i-th of
+    ``objects`` (robosuite object names), 0 the rest."""
+    model = env.sim.model._model
+    names = [model.body(int(b)).name for b in model.geom_bodyid]
+    labels = np.zeros(len(names), dtype=np.uint8)
+    for i, obj in enumerate(objects):
+        labels[[n == obj or n.startswith(f"{obj}_") for n in names]] = 2 + i
+    labels[robot_geoms(env)] = 1
+    return labels
+
+
+def _per_pixel(obs: dict, camera: str, per_geom: np.ndarray, nothing) -> np.ndarray:
+    seg = np.asarray(obs[f"{camera}_segmentation_element"])[..., -1].astype(np.int64)
+    return np.where(seg >= 0, per_geom[np.clip(seg, 0, len(per_geom) - 1)], nothing)
+
+
 def robot_mask(env, obs: dict, camera: str) -> np.ndarray:
     """(H, W) bool: robosuite's robot pixels in ``camera`` (images upright, OpenCV rows)."""
-    seg = np.asarray(obs[f"{camera}_segmentation_element"])[..., -1].astype(np.int64)
-    geoms = robot_geoms(env)
-    return np.where(seg >= 0, geoms[np.clip(seg, 0, len(geoms) - 1)], False)
+    return _per_pixel(obs, camera, robot_geoms(env), False)
+
+
+def label_image(obs: dict, camera: str, labels: np.ndarray) -> np.ndarray:
+    """(H, W) uint8: each pixel's label in ``camera`` from :func:`geom_labels`' ``labels``."""
+    return _per_pixel(obs, camera, labels, 0).astype(np.uint8)
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:
