@@ -13,7 +13,7 @@ def train_command(
     restart: Annotated[bool, typer.Option(
         "--restart", help="Drop the checkpoints in train.output and start over.")] = False,
 ) -> None:
-    """Fine-tune the backbone (LoRA) on pairs of real video + robot-only render of the seed demos.
+    """Train the backbone (LoRA, or every weight) on pairs of real video + robot-only render of the seed demos.
 
     On several GPUs: accelerate launch --multi_gpu --num_processes N -m anchordream.cli train MANIFEST
     (FSDP: --config_file plugins/cosmos/accelerate/fsdp.yaml instead of --multi_gpu ...)."""
@@ -31,6 +31,7 @@ def train_command(
                    "train.steps to train further or pass --restart")
         return
     resumed = f" (resumed at step {log['started_at']})" if log["started_at"] else ""
+    result = log.get("result", "adapter")   # the trainer's: an adapter, or a whole model folder
     typer.echo(f"trained {log['step']}/{m.train.steps} steps{resumed}, loss {log['loss'][-1]:.4f}, "
-               f"{log['seconds_per_step']:.2f} s/step -> adapter {out / 'adapter'} "
+               f"{log['seconds_per_step']:.2f} s/step -> {result} {out / result} "
                f"(log {out / 'loss.json'}, curve {out / 'loss.png'})")

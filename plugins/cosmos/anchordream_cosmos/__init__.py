@@ -23,4 +23,5 @@ def anchordream_register_backbones(register):
 @hookimpl
 def anchordream_register_trainers(register):
     register("cosmos", "anchordream_cosmos.training:build_trainer", params=TrainParams, requires=REQUIRES,
-             description="LoRA + patch embedding + trajectory embedder on real video / render pairs")
+             description="LoRA (+ patch and trajectory embedders), or every weight (mode full), on real video / "
+                         "render pairs")

@@ -61,6 +61,7 @@ class CosmosBackbone(Backbone):
             raise AnchorDreamError(f"safety_checker must be guardrail or none, got {safety_checker!r}")
         self.safety_checker = safety_checker
         self.dtype = DTYPES[dtype]
+        self.model_folder = Path(model)   # what a full training run copies the other components from
         self.pipe = load_pipeline(model, dtype=self.dtype, anchor_init=anchor_init,
                                   trajectory_length=trajectory_length)
         self.pipe.set_progress_bar_config(disable=True)
@@ -77,6 +78,9 @@ class CosmosBackbone(Backbone):
         else:
             self.pipe.to(self.device)
         if vae_tiling:
+            if not hasattr(self.pipe.vae, "enable_tiling"):
+                raise AnchorDreamError("backbone.params.vae_tiling is for the Wan VAE; this model's patch "
+                                       "autoencoder encodes each patch alone and needs no tiling: set it false")
             self.pipe.vae.enable_tiling()
         self.use_trajectory = use_trajectory
         self.max_sequence_length = max_sequence_length

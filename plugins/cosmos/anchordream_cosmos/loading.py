@@ -3,8 +3,11 @@
 The folder holds ``model_index.json`` and the components ``text_encoder``, ``tokenizer``,
 ``transformer``, ``vae`` and ``scheduler``. Its transformer is either the stock
 ``CosmosTransformer3DModel`` (a released checkpoint; expanded here with ``anchor_init``)
-or our ``AnchoredCosmosTransformer3DModel`` (saved after expansion or training). Every
-mismatch between components is reported by name before any weights are used.
+or our ``AnchoredCosmosTransformer3DModel`` (saved after expansion or training, or built from
+scratch). Its VAE is the class its config names, of :data:`VAE_LOADERS`: the released Wan VAE,
+or the :class:`~.patch_autoencoder.PatchAutoencoder` of a model built from scratch; no other
+class is imported by name from a folder. Every mismatch between components is reported by
+name before any weights are used.
 
 Weights are read from safetensors only, never from pickles (``pytorch_model.bin`` and the
 like): unpickling a downloaded file can run any code in it. A component that has only a
@@ -32,9 +35,12 @@ from .params import GUARDRAIL_MISSING, guardrail_missing
 from .pipeline import AnchoredVideo2WorldPipeline
 from .transformer import AnchoredCosmosTransformer3DModel
 
-#: the class that reads (and re-saves) each component that has weights
-WEIGHTED = {"text_encoder": "transformers.T5EncoderModel", "transformer": "diffusers.CosmosTransformer3DModel",
-            "vae": "diffusers.AutoencoderKLWan"}
+#: the class that reads (and re-saves) each component that has weights; the VAE's is its config's
+WEIGHTED = {"text_encoder": "transformers.T5EncoderModel", "transformer": "diffusers.CosmosTransformer3DModel"}
+#: a VAE config's ``_class_name`` (model_folder.VAE_CLASSES) -> the class that reads it, as the
+#: pickle refusal names it
+VAE_LOADERS = {"AutoencoderKLWan": "diffusers.AutoencoderKLWan",
+               "PatchAutoencoder": "anchordream_cosmos.patch_autoencoder.PatchAutoencoder"}
 PICKLES = (".bin", ".pt", ".pth", ".ckpt", ".pkl")
 
 
@@ -46,16 +52,18 @@ def check_folder(folder: Path) -> dict:
 def load_pipeline(folder: str | Path, *, dtype: torch.dtype = torch.float32, anchor_init: str = "copy",
                   trajectory_length: int = 512) -> AnchoredVideo2WorldPipeline:
     """The anchored pipeline on the CPU in ``dtype`` (the caller moves or offloads it)."""
-    from diffusers import AutoencoderKLWan, CosmosTransformer3DModel, FlowMatchEulerDiscreteScheduler
+    from diffusers import CosmosTransformer3DModel, FlowMatchEulerDiscreteScheduler
     from transformers import T5EncoderModel, T5Tokenizer
 
     folder = Path(folder)
-    tcfg = check_folder(folder)
-    for name, loader in WEIGHTED.items():
+    model = ModelFolder.read(folder)
+    tcfg = model.transformer
+    vae_loader = VAE_LOADERS[model.vae["_class_name"]]
+    for name, loader in {**WEIGHTED, "vae": vae_loader}.items():
         check_weights(folder / name, loader)
     tokenizer = _load(T5Tokenizer, folder / "tokenizer")
     text_encoder = _load_weights(T5EncoderModel, folder / "text_encoder", dtype=dtype).eval()
-    vae = _load_weights(AutoencoderKLWan, folder / "vae", torch_dtype=dtype, low_cpu_mem_usage=True).eval()
+    vae = _load_weights(_class(vae_loader), folder / "vae", torch_dtype=dtype, low_cpu_mem_usage=True).eval()
     scheduler = _load(FlowMatchEulerDiscreteScheduler, folder / "scheduler")
     if tcfg["_class_name"] == "CosmosTransformer3DModel":
         stock = _load_weights(CosmosTransformer3DModel, folder / "transformer", torch_dtype=dtype,
@@ -101,6 +109,14 @@ def check_weights(component: Path, loader: str) -> None:
                                    "checkpoint") from None
 
 
+def _class(dotted: str):
+    """The class ``package.module.Name`` (one of :data:`VAE_LOADERS`, never text from a folder)."""
+    import importlib
+
+    module, _, name = dotted.rpartition(".")
+    return getattr(importlib.import_module(module), name)
+
+
 def _load(cls, component: Path, **kwargs):
     """``cls.from_pretrained(component)``, its failure as one line that names the component."""
     try:
@@ -127,6 +143,11 @@ def _load_weights(cls, component: Path, **kwargs):
 def save_model(pipe: AnchoredVideo2WorldPipeline, folder: str | Path) -> Path:
     """Write the pipeline's five components (the anchored transformer included) as a model
     folder that :func:`load_pipeline` reads back; atomic (built beside, then renamed)."""
+    return save_components({name: getattr(pipe, name) for name in COMPONENTS}, folder)
+
+
+def save_components(components: dict, folder: str | Path) -> Path:
+    """:func:`save_model` from the five components by name (``COMPONENTS``), no pipeline needed."""
     import diffusers
 
     folder = Path(folder)
@@ -134,9 +155,9 @@ def save_model(pipe: AnchoredVideo2WorldPipeline, folder: str | Path) -> Path:
         raise AnchorDreamError(f"{folder} exists; save the model to a new folder")
     with atomic.replacing_dir(folder) as tmp:
         for name in COMPONENTS:
-            getattr(pipe, name).save_pretrained(tmp / name)
+            components[name].save_pretrained(tmp / name)
         index = {"_class_name": "Cosmos2VideoToWorldPipeline", "_diffusers_version": diffusers.__version__,
-                 **{name: [type(getattr(pipe, name)).__module__.split(".")[0], type(getattr(pipe, name)).__name__]
+                 **{name: [type(components[name]).__module__.split(".")[0], type(components[name]).__name__]
                     for name in COMPONENTS}}
         atomic.write_json(tmp / "model_index.json", index)
     return folder

@@ -26,6 +26,9 @@ COMPONENTS = {
     "scheduler": "scheduler_config.json",
 }
 TRANSFORMER_CLASSES = ("CosmosTransformer3DModel", "AnchoredCosmosTransformer3DModel")
+#: the autoencoders a folder's ``vae`` may hold: Cosmos-Predict2's Wan VAE, or the patch PCA of a
+#: model trained from scratch (patch_autoencoder.py)
+VAE_CLASSES = ("AutoencoderKLWan", "PatchAutoencoder")
 #: the integer config entries the components are matched by
 SIZES = {"transformer": ("in_channels", "out_channels", "text_embed_dim"), "vae": ("z_dim",),
          "text_encoder": ("d_model",)}
@@ -34,6 +37,20 @@ SIZES = {"transformer": ("in_channels", "out_channels", "text_embed_dim"), "vae"
 DEFAULT_PATCH_SIZE = (1, 2, 2)
 DEFAULT_MAX_SIZE = (128, 240, 240)
 DEFAULT_TEMPORAL_DOWNSAMPLE = (False, True, True)
+
+
+def vae_scale_factors(vae: Mapping[str, Any]) -> tuple[int, int]:
+    """(pixels per latent pixel, frames per latent frame) of a VAE config (a dict or diffusers'
+    config object): diffusers' ``spatial_compression_ratio`` / ``temporal_compression_ratio`` where
+    the config names them (``AutoencoderKLCosmos``, our ``PatchAutoencoder``), else the Wan VAE's,
+    which halves space at each ``temperal_downsample`` entry and time where it is true."""
+    if "spatial_compression_ratio" in vae:
+        spatial, temporal = int(vae["spatial_compression_ratio"]), int(vae.get("temporal_compression_ratio", 1))
+        if spatial < 1 or temporal < 1:
+            raise ValueError(f"compression ratios {spatial} and {temporal} must be positive")
+        return spatial, temporal
+    downsample = [bool(v) for v in vae.get("temperal_downsample", DEFAULT_TEMPORAL_DOWNSAMPLE)]
+    return 2 ** len(downsample), 2 ** sum(downsample)
 
 
 @dataclass(frozen=True)
@@ -48,13 +65,12 @@ class ModelGeometry:
     @classmethod
     def from_configs(cls, transformer: Mapping[str, Any], vae: Mapping[str, Any]) -> ModelGeometry:
         """From the transformer's and the VAE's configs (dicts, or diffusers' config objects)."""
-        downsample = [bool(v) for v in vae.get("temperal_downsample", DEFAULT_TEMPORAL_DOWNSAMPLE)]
+        spatial, temporal = vae_scale_factors(vae)
         patch = [int(v) for v in transformer.get("patch_size", DEFAULT_PATCH_SIZE)]
         max_size = tuple(int(v) for v in transformer.get("max_size", DEFAULT_MAX_SIZE))
         if len(patch) != 3 or len(max_size) != 3:
             raise ValueError(f"patch_size {patch} and max_size {list(max_size)} need 3 values each")
-        return cls(spatial=2 ** len(downsample), temporal=2 ** sum(downsample), patch=patch[1],
-                   max_size=max_size)
+        return cls(spatial=spatial, temporal=temporal, patch=patch[1], max_size=max_size)
 
     @property
     def divisor(self) -> int:
@@ -129,10 +145,14 @@ class ModelFolder:
             return ModelGeometry.from_configs(self.transformer, self.vae)
         except (TypeError, ValueError) as exc:
             raise AnchorDreamError(f"{self.path}: the transformer's patch_size or max_size, or the VAE's "
-                                   f"temperal_downsample, is malformed ({exc}); the model folder is damaged") from None
+                                   f"compression factors, are malformed ({exc}); the model folder is damaged") from None
 
     def _check_fit(self) -> None:
         tcfg, z_dim = self.transformer, self.vae["z_dim"]
+        vae_cls = self.vae.get("_class_name")
+        if vae_cls not in VAE_CLASSES:
+            raise AnchorDreamError(f"{self.path}/vae/config.json names the class {vae_cls!r}, not one of "
+                                   f"{', '.join(VAE_CLASSES)}")
         cls = tcfg.get("_class_name")
         if cls not in TRANSFORMER_CLASSES:
             raise AnchorDreamError(f"{self.path}/transformer/config.json names the class {cls!r}, not one of "

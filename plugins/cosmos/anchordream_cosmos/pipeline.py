@@ -27,6 +27,7 @@ from diffusers.video_processor import VideoProcessor
 
 from anchordream.errors import AnchorDreamError
 
+from .model_folder import vae_scale_factors
 from .transformer import AnchoredCosmosTransformer3DModel
 
 
@@ -41,8 +42,8 @@ class AnchoredVideo2WorldPipeline(Cosmos2VideoToWorldPipeline):
         self.register_modules(vae=vae, text_encoder=text_encoder, tokenizer=tokenizer,
                               transformer=transformer, scheduler=scheduler)
         self.safety_checker = None   # the backbone's choice, given before it generates
-        self.vae_scale_factor_temporal = 2 ** sum(self.vae.temperal_downsample)
-        self.vae_scale_factor_spatial = 2 ** len(self.vae.temperal_downsample)
+        # the Wan VAE's factors or a patch autoencoder's, as model_folder reads them from the config
+        self.vae_scale_factor_spatial, self.vae_scale_factor_temporal = vae_scale_factors(self.vae.config)
         self.video_processor = VideoProcessor(vae_scale_factor=self.vae_scale_factor_spatial)
         # Cosmos-Predict2's EDM sigma range, as the stock pipeline sets it.
         self.sigma_max, self.sigma_min, self.sigma_data = 80.0, 0.002, 1.0

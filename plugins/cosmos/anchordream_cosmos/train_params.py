@@ -17,7 +17,14 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 class TrainParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
+    mode: Literal["lora", "full"] = Field(
+        "lora", description="lora: LoRA on the blocks + the patch and trajectory embedders, all else frozen, "
+                            "written as train.output/adapter/; full: every transformer weight trained (a model "
+                            "built from scratch, anchordream-cosmos-init), written as the model folder "
+                            "train.output/model/ that backbone.model can point at")
     seed: int = Field(0, description="random seed: LoRA init, windows, noise; the same seed gives the same adapter")
+    warmup_steps: int = Field(0, ge=0, description="steps over which the learning rate rises linearly to "
+                                                   "train.learning_rate (0: none)")
     checkpoint_every: int = Field(100, ge=1, description="steps between checkpoints (one is always written at the end)")
     keep_checkpoints: int = Field(2, ge=1, description="most recent checkpoints kept on disk")
     max_grad_norm: float = Field(1.0, gt=0, description="gradient clipping (global L2 norm)")

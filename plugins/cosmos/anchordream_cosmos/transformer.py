@@ -1,11 +1,14 @@
 """The anchored Cosmos-Predict2 transformer: the stock one plus the render and the trajectory.
 
 The robot-only render's latents are concatenated with the noisy latents along channels, so
-the patch embedding takes ``anchor_channels`` more inputs. Its new weights are either a copy
-of the noisy-latent weights (the public AnchorDream code) or zero (ControlNet style: the
-model starts out exactly as the pretrained one). ``anchor_init`` is stored in the config so
-a saved model says how it was made. Trajectory tokens from a :class:`TrajectoryEmbedder`
-are appended to the text tokens; ``trajectory_length=0`` builds no embedder.
+the patch embedding takes ``anchor_channels`` more inputs. Expanding a pretrained model, its
+new weights are either a copy of the noisy-latent weights (the public AnchorDream code) or
+zero (ControlNet style: the model starts out exactly as the pretrained one); a model built
+from scratch (:mod:`.scratch`) keeps the constructor's random ones (``random``: a copy would
+tie the two inputs' random weights together, zero would make the render's start silent).
+``anchor_init`` is stored in the config so a saved model says how it was made. Trajectory
+tokens from a :class:`TrajectoryEmbedder` are appended to the text tokens;
+``trajectory_length=0`` builds no embedder.
 
 Temporal positions are native by default: diffusers' ``CosmosRotaryPosEmbed`` stretches them
 by 24 / fps whenever ``fps`` is passed (diffusers issue #14768), but the released
@@ -28,7 +31,9 @@ from anchordream.errors import AnchorDreamError
 
 from .trajectory_embedder import FEATURE_DIM, TrajectoryEmbedder
 
-ANCHOR_INITS = ("copy", "zero")
+ANCHOR_INITS = ("copy", "zero", "random")
+#: what expanding a pretrained model can do with the new columns (random has nothing to keep)
+STOCK_ANCHOR_INITS = ("copy", "zero")
 
 
 class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
@@ -107,7 +112,7 @@ class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
         weight = self.patch_embed.proj.weight
         if self.config.anchor_init == "zero":
             weight[:, anchor] = 0
-        elif self.config.anchor_channels == self.latent_channels:
+        elif self.config.anchor_init == "copy" and self.config.anchor_channels == self.latent_channels:
             weight[:, anchor] = weight[:, noisy]
 
     @classmethod
@@ -115,6 +120,9 @@ class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
                    trajectory_length: int = 512) -> AnchoredCosmosTransformer3DModel:
         """Expand a pretrained stock transformer; every pretrained weight is kept as is, and
         shared with ``stock`` (the caller drops it), in its dtype."""
+        if anchor_init not in STOCK_ANCHOR_INITS:
+            raise AnchorDreamError(f"a pretrained transformer is expanded with anchor_init one of "
+                                   f"{STOCK_ANCHOR_INITS}, got {anchor_init!r}")
         cfg = stock.config
         if cfg.get("img_context_dim_in") or cfg.get("use_crossattn_projection") or cfg.get("controlnet_block_every_n"):
             raise AnchorDreamError(

@@ -1,4 +1,5 @@
-"""LoRA fine-tuning of the anchored Cosmos-Predict2 model on (real video, robot-only render) pairs.
+"""Training of the anchored Cosmos-Predict2 model on (real video, robot-only render) pairs:
+LoRA fine-tuning of a pretrained model, or every weight of one built from scratch.
 
 One idea per module: :mod:`.settings`, :mod:`.window_latents` (the VAE latents of the windows,
 cached once), :mod:`.batches`, :mod:`.objective`, :mod:`.trainer` (the loop), :mod:`.checkpoints`,
@@ -25,11 +26,14 @@ sampler in :mod:`.pipeline` (:mod:`.objective`): log-normal sigma scaled by the 
 of the window's latent frames, the EDM weighting and loss scale, 0 to 2 clean conditioning
 latent frames, text (and optionally trajectory) dropout.
 
-Trained: the LoRA matrices, the patch embedding and the trajectory embedder (when the model
-is conditioned on trajectories); all else is frozen. Checkpoints (adapter, AdamW state, loss
-log; safetensors and JSON) go to ``train.output/checkpoints/step-NNNNNN/``; the final adapter
-to ``train.output/adapter/``. Every sample draws its data from ``(seed, step, sample)``
-alone, so a run resumed from a checkpoint makes the same adapter as one that never stopped.
+Trained (``train.params.mode``): ``lora``, the LoRA matrices, the patch embedding and the
+trajectory embedder (when the model is conditioned on trajectories), all else frozen;
+``full``, every transformer weight (the model folder ``anchordream-cosmos-init`` builds).
+Checkpoints (adapter or whole transformer, AdamW state, loss log; safetensors and JSON) go to
+``train.output/checkpoints/step-NNNNNN/``; the final adapter to ``train.output/adapter/``, or
+the final model folder to ``train.output/model/``. Every sample draws its data from
+``(seed, step, sample)`` alone, so a run resumed from a checkpoint makes the same adapter (or
+model) as one that never stopped.
 """
 
 from __future__ import annotations

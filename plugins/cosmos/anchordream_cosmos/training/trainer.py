@@ -1,6 +1,11 @@
-"""The training loop: LoRA + the patch embedding + the trajectory embedder, all else frozen.
+"""The training loop: LoRA + the patch embedding + the trajectory embedder, or every weight.
 
-AdamW with weight decay and global-norm clipping, a checkpoint every ``checkpoint_every``
+``mode`` ``lora`` (fine-tuning a pretrained model) trains the LoRA matrices, the patch
+embedding and the trajectory embedder, all else frozen, and publishes an adapter; ``full`` (a
+model built from scratch, :mod:`..scratch`) trains every transformer weight and publishes a
+complete model folder. AdamW with weight decay, an optional linear warmup of the learning rate
+(a function of the step alone, so a resumed run takes the rates of one that never stopped)
+and global-norm clipping, a checkpoint every ``checkpoint_every``
 steps and at the end (:mod:`.checkpoints`), the loss logged as it goes (:mod:`.loss_log`).
 The model and the optimizer go through accelerate (:mod:`.distributed`): one process, or one
 per device under ``accelerate launch`` (DDP or FSDP), each taking its share of every step's
@@ -30,7 +35,8 @@ from anchordream.errors import AnchorDreamError
 from ..backbone import CosmosBackbone
 from ..lora import add_lora
 from .batches import Batch, sample_batch
-from .checkpoints import ADAPTER, checkpoint_dir, load_optimizer_state, load_weights, publish, save_checkpoint
+from .checkpoints import (ADAPTER, checkpoint_dir, load_optimizer_state, load_weights, publish, publish_model,
+                          save_checkpoint)
 from .distributed import accelerator_for
 from .loss_log import LossProgress
 from .objective import velocity_loss
@@ -79,14 +85,17 @@ class CosmosTrainer:
         if checkpointing if checkpointing is not None else self.device.type == "cuda":
             self.transformer.enable_gradient_checkpointing()
 
-        torch.manual_seed(settings.params.seed)   # LoRA A matrices, alike in every process
-        add_lora(self.transformer, ADAPTER, rank=settings.lora_rank, alpha=settings.lora_alpha)
+        self.full = train.mode == "full"
+        if not self.full:
+            torch.manual_seed(settings.params.seed)   # LoRA A matrices, alike in every process
+            add_lora(self.transformer, ADAPTER, rank=settings.lora_rank, alpha=settings.lora_alpha)
         # an embedder the model is not conditioned through gets no gradient: frozen (DDP
         # wants every trained parameter to take part in every step)
-        trained = ("patch_embed.", "trajectory_embedder.") if backbone.uses_trajectory else ("patch_embed.",)
+        unused = () if backbone.uses_trajectory else ("trajectory_embedder.",)
         self.names = []
         for name, p in self.transformer.named_parameters():
-            p.requires_grad_("lora_" in name or name.startswith(trained))
+            p.requires_grad_(not name.startswith(unused) and (
+                self.full or "lora_" in name or name.startswith(("patch_embed.", "trajectory_embedder."))))
             if p.requires_grad:
                 self.names.append(name)
         self.step = 0
@@ -111,6 +120,11 @@ class CosmosTrainer:
     def is_main_process(self) -> bool:
         return self.accelerator.is_main_process
 
+    def learning_rate(self, step: int) -> float:
+        """The rate of the step after ``step`` steps: rising linearly over ``warmup_steps``, then constant."""
+        rate, warmup = self.settings.learning_rate, self.settings.params.warmup_steps
+        return rate * min(1.0, (step + 1) / warmup) if warmup else rate
+
     def sample_batch(self, step: int) -> Batch:
         """This process's share of the global batch of ``step`` (all of it in one process)."""
         return sample_batch(self, step)
@@ -118,6 +132,8 @@ class CosmosTrainer:
     def train_step(self, batch: Batch) -> float:
         """One optimisation step; returns the loss of the global batch (the mean over the processes)."""
         self.model.train()
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate(self.step)
         self.optimizer.zero_grad(set_to_none=True)
         loss = velocity_loss(self, batch)
         # every process's shard is the same size: the mean of their means is the global batch's
@@ -147,12 +163,21 @@ class CosmosTrainer:
                 if self.step % s.params.checkpoint_every == 0 or self.step == s.steps:
                     save_checkpoint(self)
         if self.is_main_process:
-            publish(self.output / "adapter", checkpoint_dir(self, self.step) / "adapter")
-        self.accelerator.wait_for_everyone()   # the adapter is there when any process returns
+            last = checkpoint_dir(self, self.step)
+            if self.full:
+                publish_model(self.output / self.result, self.backbone.model_folder, last / "transformer")
+            else:
+                publish(self.output / self.result, last / "adapter")
+        self.accelerator.wait_for_everyone()   # the result is there when any process returns
         return self.log()
 
+    @property
+    def result(self) -> str:
+        """What a run makes, the folder under ``output`` that holds it: ``adapter`` or ``model``."""
+        return "model" if self.full else "adapter"
+
     def log(self) -> dict:
-        return {"steps": list(range(1, len(self.losses) + 1)), "loss": self.losses,
+        return {"steps": list(range(1, len(self.losses) + 1)), "loss": self.losses, "result": self.result,
                 "seconds_per_step": self.seconds / max(len(self.losses), 1),
                 "processes": self.accelerator.num_processes,
                 "settings": self.settings.resumable_fields() | {"steps": self.settings.steps}}

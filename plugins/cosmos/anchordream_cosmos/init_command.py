@@ -1,0 +1,109 @@
+"""``anchordream-cosmos-init MANIFEST OUT``: a model folder to train from scratch on a run's own data.
+
+The autoencoder is fitted to the frames the model will be trained on: the manifest's training
+pairs (each seed's real video and its robot-only render, tiled as training tiles them), a
+subsample of at most ``--max-frames`` frames of each. Its reconstruction PSNR on those frames
+is printed for each kind, since it bounds what any model on its latents can draw. The folder
+(:func:`~.scratch.build_scratch_model`) is written atomically; the manifest's ``backbone.model``
+may already name it (its files are not checked here), so one manifest serves this command,
+``anchordream train`` (``train.params.mode: full``) and generation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from anchordream.errors import AnchorDreamError
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="anchordream-cosmos-init",
+                                     description="Build a Cosmos-Predict2-style model folder to train from scratch "
+                                                 "(train.params.mode: full) on the manifest's seed demos.")
+    parser.add_argument("manifest", type=Path, help="task manifest whose seed demos the autoencoder is fitted to")
+    parser.add_argument("out", type=Path, help="the model folder to write (must not exist)")
+    parser.add_argument("--patch-size", type=_positive, default=4, help="autoencoder patch side, pixels")
+    parser.add_argument("--z-dim", type=_positive, default=16, help="latent channels")
+    parser.add_argument("--layers", type=_positive, default=6, help="transformer blocks")
+    parser.add_argument("--heads", type=_positive, default=4, help="attention heads")
+    parser.add_argument("--head-dim", type=_positive, default=32, help="width per head (width = heads x this)")
+    parser.add_argument("--transformer-patch", type=_positive, default=2,
+                        help="latent pixels per transformer patch side (temporal patch 1)")
+    parser.add_argument("--no-render", action="store_true", help="no render channels (the 'no render' ablation)")
+    parser.add_argument("--no-trajectory", action="store_true",
+                        help="no trajectory embedder (the 'no trajectory tokens' ablation)")
+    parser.add_argument("--trajectory-length", type=_positive, default=64, help="trajectory tokens")
+    parser.add_argument("--max-frames", type=_positive, default=2000,
+                        help="real frames (and as many render frames) the autoencoder is fitted to")
+    parser.add_argument("--seed", type=int, default=0, help="random seed of the weights and the patch sample")
+    args = parser.parse_args(argv)
+    try:
+        report = init_model(args)
+    except AnchorDreamError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(report)
+    return 0
+
+
+def init_model(args: argparse.Namespace) -> str:
+    """Read the data, fit the autoencoder, write the folder; returns what to print."""
+    from anchordream.config import load_manifest
+    from anchordream.stages import RunContext
+    from anchordream.stages.training_data import training_pairs
+
+    from .patch_autoencoder import check_sizes, fit_patch_autoencoder, reconstruction_psnr
+    from .scratch import build_scratch_model
+
+    if args.out.exists():
+        raise AnchorDreamError(f"{args.out} exists; give a new folder for the model")
+    check_sizes(args.patch_size, args.z_dim)   # before the minutes of reading and rendering the seeds
+    manifest = load_manifest(args.manifest, check_files=False)   # backbone.model may be OUT, not yet made
+    if not manifest.seed.path.exists():
+        raise AnchorDreamError(f"{args.manifest}: seed.path {manifest.seed.path} not found; give the seed dataset")
+    pairs = training_pairs(RunContext.from_manifest(manifest))
+    real, render = _subsample(pairs, args.max_frames)
+    autoencoder = fit_patch_autoencoder([real, render], patch_size=args.patch_size, z_dim=args.z_dim,
+                                        seed=args.seed)
+    psnr = {kind: reconstruction_psnr(autoencoder, frames) for kind, frames in (("real", real), ("render", render))}
+    build_scratch_model(args.out, autoencoder, layers=args.layers, heads=args.heads, head_dim=args.head_dim,
+                        patch=(1, args.transformer_patch, args.transformer_patch), anchored=not args.no_render,
+                        trajectory_length=0 if args.no_trajectory else args.trajectory_length, seed=args.seed)
+    width = args.heads * args.head_dim
+    return (f"autoencoder: {args.patch_size}x{args.patch_size} patches -> {args.z_dim} channels, PSNR "
+            f"{psnr['real']:.1f} dB on {len(real)} real frames, {psnr['render']:.1f} dB on {len(render)} render "
+            f"frames\nmodel: {args.layers} blocks of width {width}, transformer patch {args.transformer_patch}, "
+            f"{'no render' if args.no_render else 'anchored on the render'}, "
+            f"{'no trajectory tokens' if args.no_trajectory else f'{args.trajectory_length} trajectory tokens'} "
+            f"-> {args.out}\nnext: backbone.model: {args.out}, train.params.mode: full, then anchordream train")
+
+
+def _subsample(pairs, max_frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every k-th frame of every episode, real and render, k the smallest that keeps at most
+    ``max_frames`` of each; the episodes are read one at a time."""
+    total = sum(s.length for s in pairs.summaries)
+    every = -(-total // max_frames)
+    real, render = [], []
+    for episode in pairs:
+        real.append(episode.real[::every].copy())
+        render.append(episode.render[::every].copy())
+    sizes = {frames.shape[1:] for frames in real}
+    if len(sizes) > 1:
+        raise AnchorDreamError(f"the seed videos differ in size ({sorted(sizes)}); record (or resize) every "
+                               "episode alike")
+    return np.concatenate(real)[:max_frames], np.concatenate(render)[:max_frames]
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text} is not a positive whole number")
+    return value
+
+
+if __name__ == "__main__":
+    sys.exit(main())
