@@ -28,6 +28,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("out", type=Path, help="the model folder to write (must not exist)")
     parser.add_argument("--patch-size", type=_positive, default=4, help="autoencoder patch side, pixels")
     parser.add_argument("--z-dim", type=_positive, default=16, help="latent channels")
+    parser.add_argument("--latent-scale", choices=("global", "channel"), default="global",
+                        help="one std for every latent channel (default: detail stays small beside brightness) "
+                             "or a std per channel (whitened)")
     parser.add_argument("--layers", type=_positive, default=6, help="transformer blocks")
     parser.add_argument("--heads", type=_positive, default=4, help="attention heads")
     parser.add_argument("--head-dim", type=_positive, default=32, help="width per head (width = heads x this)")
@@ -68,7 +71,7 @@ def init_model(args: argparse.Namespace) -> str:
     pairs = training_pairs(RunContext.from_manifest(manifest))
     real, render = _subsample(pairs, args.max_frames)
     autoencoder = fit_patch_autoencoder([real, render], patch_size=args.patch_size, z_dim=args.z_dim,
-                                        seed=args.seed)
+                                        seed=args.seed, scale=args.latent_scale)
     psnr = {kind: reconstruction_psnr(autoencoder, frames) for kind, frames in (("real", real), ("render", render))}
     build_scratch_model(args.out, autoencoder, layers=args.layers, heads=args.heads, head_dim=args.head_dim,
                         patch=(1, args.transformer_patch, args.transformer_patch), anchored=not args.no_render,

@@ -85,13 +85,27 @@ def check_sizes(patch_size: int, z_dim: int, in_channels: int = 3) -> int:
     return features
 
 
+#: how the fitted latents are scaled for the diffusion model (``latents_std``)
+SCALES = ("global", "channel")
+
+
 def fit_patch_autoencoder(frames: np.ndarray | Sequence[np.ndarray], *, patch_size: int = 4, z_dim: int = 16,
-                          max_patches: int = 200_000, seed: int = 0) -> PatchAutoencoder:
+                          max_patches: int = 200_000, seed: int = 0, scale: str = "global") -> PatchAutoencoder:
     """The PCA of the patches of ``frames`` (uint8 (N, H, W, 3) arrays; sides cropped to multiples
     of ``patch_size``): its mean patch, its ``z_dim`` leading components as the basis, and the
-    fitted latents' per-channel mean and std as ``latents_mean`` / ``latents_std``, which the
-    pipeline normalises latents with (diffusers' Wan statistics are a pretrained VAE's)."""
+    fitted latents' mean and std as ``latents_mean`` / ``latents_std``, which the pipeline
+    normalises latents with (diffusers' Wan statistics are a pretrained VAE's).
+
+    ``scale``: ``global`` divides every channel by one std (the latents' RMS), so the diffusion
+    model sees the components as the data has them, the patch's mean brightness (channel 0, 11x
+    the std of the next on robosuite Lift) far above its fine detail, and noise hides detail first,
+    as in pixel space; ``channel`` whitens each channel to unit variance (what a Wan VAE's
+    statistics do), which weighs a detail component's error like the brightness's: a model trained
+    from scratch so (2000 steps on Lift) still erred by about one std in every channel at sigma 10,
+    and one std of channel 0 is +-110 grey levels over a whole patch, so its samples were speckle."""
     check_sizes(patch_size, z_dim)
+    if scale not in SCALES:
+        raise AnchorDreamError(f"latent scale must be one of {SCALES}, got {scale!r}")
     stacks = [frames] if isinstance(frames, np.ndarray) else list(frames)
     patches = torch.cat([_uint8_patches(stack, patch_size) for stack in stacks])
     if len(patches) < z_dim:
@@ -109,6 +123,8 @@ def fit_patch_autoencoder(frames: np.ndarray | Sequence[np.ndarray], *, patch_si
     basis = basis * basis[torch.arange(z_dim), largest].sign()[:, None]
     latents = centred @ basis.T
     std = latents.std(0)
+    if scale == "global":
+        std = torch.full_like(std, float(latents.pow(2).mean().sqrt()))
     # a component the data never varies along (rank below z_dim) would divide by zero
     std = std.clamp_min(1e-3 * float(std.max()) + 1e-12)
     model = PatchAutoencoder(patch_size=patch_size, in_channels=patches.shape[1] // patch_size ** 2, z_dim=z_dim,

@@ -66,6 +66,14 @@ def test_patch_autoencoder_reconstructs_held_out_frames_with_normalised_latents(
     std = torch.tensor(autoencoder.config.latents_std).view(1, -1, 1, 1, 1)
     normalised = (latents - mean) / std
     assert normalised.mean((0, 2, 3, 4)).abs().max() < 0.05
+    # global scale (the default): one std for all, unit RMS overall, the components' own
+    # proportions kept (the leading one, the patch brightness, the largest)
+    spread = normalised.std((0, 2, 3, 4))
+    assert len(set(autoencoder.config.latents_std)) == 1 and abs(float(normalised.pow(2).mean().sqrt()) - 1) < 0.05
+    assert spread[0] == spread.max() and spread[0] > 2 * spread[-1]
+    whitened = fit_patch_autoencoder(fitted, patch_size=4, z_dim=16, scale="channel")
+    std = torch.tensor(whitened.config.latents_std).view(1, -1, 1, 1, 1)
+    normalised = (whitened.encode(video).latent_dist.mode() - torch.tensor(whitened.config.latents_mean).view(1, -1, 1, 1, 1)) / std
     assert (normalised.std((0, 2, 3, 4)) - 1).abs().max() < 0.05
     (back,) = autoencoder.decode(latents, return_dict=False)
     assert back.shape == video.shape and back.abs().max() <= 1
