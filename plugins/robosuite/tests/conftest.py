@@ -22,3 +22,34 @@ def lift(tmp_path_factory):
     out = tmp_path_factory.mktemp("robosuite") / "lift"
     summary = record("Lift", out, episodes=2, cameras=CAMERAS, width=64, height=64, log=lambda *_: None)
     return out, summary
+
+
+@pytest.fixture(scope="session")
+def expand_demo_0():
+    """``expand_demo_0(seed_file, folder, per_seed)``: expand the recorded demo_0 ``per_seed``
+    times (its cube moved by up to 5 cm) into the run folder ``folder``; returns the report."""
+    return _expand_demo_0
+
+
+def _expand_demo_0(seed_file, folder, per_seed: int) -> dict:
+    import yaml
+
+    from anchordream.config import load_manifest
+    from anchordream.stages import RunContext
+    from anchordream.stages.expand import expand
+
+    manifest = {
+        "version": 1, "name": "robosuite-lift",
+        "seed": {"reader": "robomimic", "path": str(seed_file), "episodes": [0]},
+        "embodiment": {"name": "panda"},
+        "expand": {"per_seed": per_seed, "seed": 0, "operators": [
+            {"name": "segment"},
+            {"name": "perturb_keystates", "params": {"range": 0.05, "objects": ["object0"]}},
+            {"name": "stitch"}, {"name": "ik"},
+            {"name": "feasibility", "params": {"table_height": -0.112}}]},
+        "execution": {"executor": "serial"},
+        "output": {"path": str(folder)},
+    }
+    path = folder.parent / f"{folder.name}.yaml"
+    path.write_text(yaml.safe_dump(manifest))
+    return expand(RunContext.from_manifest(load_manifest(path)))

@@ -10,29 +10,11 @@ from anchordream.errors import AnchorDreamError
 
 
 @pytest.fixture(scope="module")
-def expanded(lift, tmp_path_factory):
+def expanded(lift, tmp_path_factory, expand_demo_0):
     """Seed demo_0 expanded twice at +-5 cm: (report, output folder)."""
-    from anchordream.config import load_manifest
-    from anchordream.stages import RunContext
-    from anchordream.stages.expand import expand
-
     out, _ = lift
     tmp_path = tmp_path_factory.mktemp("expand")
-    manifest = {
-        "version": 1, "name": "robosuite-lift",
-        "seed": {"reader": "robomimic", "path": str(out / "Lift.hdf5"), "episodes": [0]},
-        "embodiment": {"name": "panda"},
-        "expand": {"per_seed": 2, "seed": 0, "operators": [
-            {"name": "segment"},
-            {"name": "perturb_keystates", "params": {"range": 0.05, "objects": ["object0"]}},
-            {"name": "stitch"}, {"name": "ik"},
-            {"name": "feasibility", "params": {"table_height": -0.112}}]},
-        "execution": {"executor": "serial"},
-        "output": {"path": str(tmp_path / "out")},
-    }
-    path = tmp_path / "m.yaml"
-    path.write_text(yaml.safe_dump(manifest))
-    report = expand(RunContext.from_manifest(load_manifest(path)))
+    report = expand_demo_0(out / "Lift.hdf5", tmp_path / "out", per_seed=2)
     return report, tmp_path / "out"
 
 

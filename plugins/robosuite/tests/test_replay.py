@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 import pytest
-import yaml
 
 CAMERA = "agentview"
 
@@ -24,31 +23,13 @@ def video_reader():
 
 
 @pytest.fixture(scope="module")
-def run(lift, tmp_path_factory):
+def run(lift, tmp_path_factory, expand_demo_0):
     """An AnchorDream run's output folder holding, as accepted trajectories, one expansion of
     demo_0 (its cube moved) and the seed's own trajectory as the lerobot reader reads it
     (id ``episode_000000``)."""
-    from anchordream.config import load_manifest
-    from anchordream.stages import RunContext
-    from anchordream.stages.expand import expand
-
     out, _ = lift
     tmp_path = tmp_path_factory.mktemp("replay")
-    manifest = {
-        "version": 1, "name": "robosuite-lift",
-        "seed": {"reader": "robomimic", "path": str(out / "Lift.hdf5"), "episodes": [0]},
-        "embodiment": {"name": "panda"},
-        "expand": {"per_seed": 1, "seed": 0, "operators": [
-            {"name": "segment"},
-            {"name": "perturb_keystates", "params": {"range": 0.05, "objects": ["object0"]}},
-            {"name": "stitch"}, {"name": "ik"},
-            {"name": "feasibility", "params": {"table_height": -0.112}}]},
-        "execution": {"executor": "serial"},
-        "output": {"path": str(tmp_path / "run")},
-    }
-    path = tmp_path / "m.yaml"
-    path.write_text(yaml.safe_dump(manifest))
-    report = expand(RunContext.from_manifest(load_manifest(path)))
+    report = expand_demo_0(out / "Lift.hdf5", tmp_path / "run", per_seed=1)
     assert report["accepted"] == 1, report["rejected"]
     seed = video_reader().read(out / "lerobot")[0]
     seed.save(tmp_path / "run" / "trajectories" / f"{seed.id}.safetensors")
