@@ -27,3 +27,9 @@ def anchordream_register_operators(register):
              description="time-optimal new timing (toppra) for segments past the joint limits")
     register("feasibility", feasibility.Feasibility,
              description="reject on limits, collisions, IK error, discontinuity, with the reason")
+
+
+@hookimpl
+def anchordream_register_demos(register):
+    register("piper", "anchordream.demo:prepare",
+             description="scripted PiPER pick-and-place seeds, a tiny random model: the plumbing, noise pictures")

@@ -141,6 +141,18 @@ def anchordream_register_executors(register):
     """
 
 
+@hookspec
+def anchordream_register_demos(register):
+    """Register demo tasks that ``anchordream demo --task NAME`` runs end to end.
+
+    Called when a demo is first looked up. ``factory(out, *, seeds, per_seed, console)``
+    writes the demo's inputs into the folder ``out`` (its seed dataset, its model, its
+    manifest; what is already there and up to date may be kept) and returns the manifest's
+    path; the command then runs that manifest's pipeline, prints its summary and reads the
+    written dataset back, the same for every demo. ``console`` is a rich console for progress.
+    """
+
+
 #: kind name -> hook name; the order is the order ``anchordream plugins`` lists them in.
 KINDS = {
     "embodiment": "anchordream_register_embodiments",
@@ -151,4 +163,5 @@ KINDS = {
     "dataset_reader": "anchordream_register_dataset_readers",
     "dataset_writer": "anchordream_register_dataset_writers",
     "executor": "anchordream_register_executors",
+    "demo": "anchordream_register_demos",
 }

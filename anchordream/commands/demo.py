@@ -1,17 +1,16 @@
-"""`anchordream demo`: the whole pipeline on bundled data, on a CPU, in a few minutes.
+"""`anchordream demo`: the whole pipeline on a demo task, on a CPU, in a few minutes.
 
-It writes scripted PiPER pick-and-place demos (a real LeRobot v3 dataset, joints from
-trajectory IK), the cosmos backbone's example model (a tiny random Cosmos-Predict2 folder:
-the real loading path, random weights, so the generated pictures are noise and the plumbing
-is the real one) and a copy of the demo manifest into ``--out``, then runs expand -> render
--> generate -> write, and reads the dataset back with the lerobot reader. Every plugin is
-reached through the registry, like any user's. Running it again reuses what is up to date.
+A demo task (``--task``) is registered by a plugin (``anchordream_register_demos``): it
+writes its inputs (seed dataset, model, manifest) into ``--out``; this command then runs
+expand -> render -> generate -> write on them, prints the summary and reads the dataset back
+with the lerobot reader, as a user's training would. ``piper`` (the core, the default):
+scripted PiPER seeds and a tiny random model, the plumbing alone; ``lift`` (the robosuite
+plugin): freshly recorded robosuite Lift seeds and the model trained here from scratch
+(``models/lift``; not yet good enough to paint the scene, see its README). Running it again reuses what is up to date.
 """
 
 from __future__ import annotations
 
-import shutil
-from importlib.resources import files
 from pathlib import Path
 from typing import Annotated
 
@@ -22,12 +21,15 @@ from ..errors import AnchorDreamError
 
 
 def demo_command(
-    out: Annotated[Path, typer.Option("--out", help="Folder for the demo's inputs and outputs.")] = Path("demo-output"),
-    seeds: Annotated[int, typer.Option(help="Scripted seed demos to generate.")] = 3,
+    task: Annotated[str, typer.Option("--task", help="Demo task: lift (robosuite, a trained model) or piper "
+                                                     "(the plumbing, a random model); `anchordream plugins` "
+                                                     "lists the demos installed.")] = "piper",
+    out: Annotated[Path | None, typer.Option("--out", help="Folder for the demo's inputs and outputs "
+                                                           "(default demo-output/<task>).")] = None,
+    seeds: Annotated[int, typer.Option(help="Seed demos to write.")] = 3,
     per_seed: Annotated[int, typer.Option(help="New trajectories per seed demo.")] = 2,
 ) -> None:
-    """Run the whole pipeline on bundled data (scripted PiPER demos, a tiny random model)."""
-    from ..demo.seed_demos import make_seed_data
+    """Run the whole pipeline on a demo task (default: PiPER, the plumbing with a random model)."""
     from ..pipeline import Pipeline
     from ..plugins import get_manager
     from .synthesize import summary_table
@@ -36,29 +38,16 @@ def demo_command(
     manager = get_manager()
     if seeds < 1 or per_seed < 1:
         raise AnchorDreamError("--seeds and --per-seed must be at least 1")
+    # an unknown task is an error listing the known ones; one whose packages are missing names them
+    prepare = manager.get("demo", task).load()
+    out = out or Path("demo-output") / task
     out.mkdir(parents=True, exist_ok=True)
-    manifest = out / "manifest.yaml"
-    text = files("anchordream.demo").joinpath("manifest.yaml").read_text()
-    text = text.replace("per_seed: 2", f"per_seed: {per_seed}")
-    if not manifest.exists() or manifest.read_text() != text:
-        manifest.write_text(text)
-
-    seed_dir, marker = out / "seed", out / "seed" / f".episodes-{seeds}"
-    if not marker.exists():
-        console.print(f"writing {seeds} scripted PiPER demos to {seed_dir}")
-        make_seed_data(seed_dir, episodes=seeds, seed=0, fps=15)
-        marker.touch()
-    model_dir = out / "model"
-    if not (model_dir / "model_index.json").is_file():
-        console.print(f"building a tiny random Cosmos-Predict2 model in {model_dir}")
-        shutil.rmtree(model_dir, ignore_errors=True)
-        manager.get("backbone", "cosmos").load().build_example(model_dir)
+    manifest = prepare(out, seeds=seeds, per_seed=per_seed, console=console)
 
     pipeline = Pipeline.from_manifest(manifest)
     done = pipeline.run()
     console.print(summary_table(pipeline, done))
 
-    # read back with the lerobot reader (LeRobotDataset underneath), as a user's training would
     dataset_dir = pipeline.out / "dataset"
     reader = manager.create("dataset_reader", "lerobot",
                             cameras={c.name: f"observation.images.{c.name}" for c in pipeline.run_context.cameras})
