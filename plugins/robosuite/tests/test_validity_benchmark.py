@@ -1,0 +1,54 @@
+"""benchmarks/validity.py end to end in its reduced configuration: the plumbing and the metrics.
+
+Two seeds, tiny models and a couple of training steps, so its numbers mean nothing; what it
+checks is that every stage runs through the project's own commands, that the measurement
+aligns each generated video with its truth (the truth video itself, its cube found by the colour
+detector, is off by the detector's own sub-pixel error only, and the truth's first frame held
+still matches it at frame 0), and that an interrupted
+run picks up where it stopped instead of starting over.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("anchordream_cosmos", reason="the cosmos plugin is not installed")
+# its own unit of work: it records its own seeds, so it need not wait for robosuite's group
+pytestmark = pytest.mark.xdist_group("validity")
+
+SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "validity.py"
+
+
+def _run(out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(SCRIPT), "--reduced", "--out", str(out)], capture_output=True,
+                          text=True, timeout=900, env={**os.environ, "ANCHORDREAM_PROGRESS": "0"})
+
+
+def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(tmp_path):
+    out = tmp_path / "validity"
+    done = _run(out)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    results = json.loads((out / "results.json").read_text())
+    rows = results["results"]
+    assert set(rows) == {"full", "no_render", "no_trajectory", "shuffled", "seed_video", "still_first_frame",
+                         "mean_frame", "truth"}
+    truth = rows["truth"]
+    assert max(truth["first_px"], truth["grasp_px"], truth["end_px"]) < 1.5 and truth["found"] > 0.9
+    assert truth["robot_psnr"] == truth["frame_psnr"] == 99   # identical frames (inf, reported as 99)
+    # the still first frame is the truth at frame 0: the same error there
+    assert rows["still_first_frame"]["first_px"] == truth["first_px"]
+    assert results["detector"]["found"] > 0.9 and results["detector"]["median_px"] < 1.0
+    report = (out / "report.md").read_text()
+    assert "| full model (render + trajectory + text) |" in report and "## Goals" in report
+    for picture in ("loss.png", "error_by_frame.png", "sheet_full.png", "sheet_shuffled.png"):
+        assert (out / picture).stat().st_size > 1000, picture
+    # a second sitting finds every stage done: nothing is recorded, trained or generated again
+    again = _run(out)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert "anchordream train" not in again.stdout and "anchordream-robosuite-record" not in again.stdout
