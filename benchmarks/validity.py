@@ -37,6 +37,7 @@ the test suite runs: 2 seeds, tiny models, a few steps; its numbers mean nothing
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -111,15 +112,12 @@ def manifest(out: Path, c: dict, row: str | None, *, model: Path | None) -> dict
     return m
 
 
-_TABLE_HEIGHT = []
-
-
+@functools.cache
 def table_height() -> float:
-    if not _TABLE_HEIGHT:
-        from anchordream_robosuite.scene import table_height as measure
+    """Lift's table plane in the Panda's base frame (robosuite builds a scene to tell)."""
+    from anchordream_robosuite.scene import table_height as measure
 
-        _TABLE_HEIGHT.append(measure(TASK))
-    return _TABLE_HEIGHT[0]
+    return measure(TASK)
 
 
 def write_manifest(path: Path, content: dict) -> Path:
@@ -194,13 +192,6 @@ def camera(out: Path):
     calib = yaml.safe_load((out / "seed" / "cameras" / "agentview.yaml").read_text())
     return CameraSpec("agentview", calib["width"], calib["height"], np.array(calib["K"]),
                       np.array(calib["T_base_camera"]))
-
-
-def truth_episodes(truth: Path) -> list[dict]:
-    """The replayed trajectories: id, seed id, frames, labels, the cube's true positions, success."""
-    from anchordream_robosuite.replay import read_truth
-
-    return read_truth(truth)
 
 
 def evaluation_set(episodes: list[dict], n: int) -> list[dict]:
@@ -550,7 +541,9 @@ def main(argv=None) -> int:
     for row, t in trained.items():
         t["by_sigma"] = denoising_by_sigma(t["model"], out / "models" / row / "train" / "latents")
     cam = camera(out)
-    episodes = truth_episodes(truth)
+    from anchordream_robosuite.replay import read_truth
+
+    episodes = read_truth(truth)
     evaluated = evaluation_set(episodes, c["evaluate"])
     trajectories = {t.id: t for t in load_trajectories(out / "expansion" / "trajectories")}
     drawn = timed("render", renders, out, evaluated, trajectories, cam)
