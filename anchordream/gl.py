@@ -31,7 +31,7 @@ BACKENDS = ("egl", "osmesa")
 
 _EGL_PLATFORM_DEVICE_EXT = 0x313F
 
-_PACKAGES = {
+PACKAGES = {  #: the Debian packages each backend needs
     "egl": "libegl1 and libegl-mesa0 (on an NVIDIA machine: the driver's libnvidia-egl)",
     "osmesa": "libosmesa6",
 }
@@ -85,7 +85,8 @@ def osmesa_available() -> bool:
     return False
 
 
-def _probe(backend: str) -> bool:
+def backend_available(backend: str) -> bool:
+    """Whether ``backend`` (egl, osmesa) works on this machine, probed without importing GL."""
     return egl_device_count() > 0 if backend == "egl" else osmesa_available()
 
 
@@ -128,17 +129,17 @@ def select_gl_backend() -> str:
         if requested not in BACKENDS:
             raise AnchorDreamError(f"{var}={requested!r} is not a headless GL backend; "
                                    f"use one of: {', '.join(BACKENDS)}")
-        if not _probe(requested):
+        if not backend_available(requested):
             raise AnchorDreamError(
                 f"{var}={requested} but {requested.upper()} does not work on this machine; "
-                f"install the Debian package(s) {_PACKAGES[requested]} (apt-get install), "
+                f"install the Debian package(s) {PACKAGES[requested]} (apt-get install), "
                 f"or unset {var} to choose automatically")
         backend = requested
     else:
         order = ["egl"] if has_nvidia_gpu() else ["egl", "osmesa"]
-        backend = next((b for b in order if _probe(b)), None)
+        backend = next((b for b in order if backend_available(b)), None)
         if backend is None:
-            wanted = " or ".join(_PACKAGES[b] for b in order)
+            wanted = " or ".join(PACKAGES[b] for b in order)
             raise AnchorDreamError(
                 "no headless OpenGL backend works on this machine: install the Debian package(s) "
                 f"{wanted} (apt-get install), then retry; or pick one with {ENV}=egl|osmesa")

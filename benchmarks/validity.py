@@ -83,7 +83,7 @@ def config(args) -> dict:
                 "window": 9, "denoise": 2, "model": ["--layers", "1", "--heads", "2", "--head-dim", "16", "--transformer-patch", "4"],
                 "checkpoint_every": 1}
     return {"seeds": args.seeds, "per_seed": args.per_seed, "truth_per_seed": args.truth_per_seed, "size": 96, "every": 4, "evaluate": args.evaluate,
-            "steps": args.steps, "batch": args.batch, "window": 17, "denoise": args.denoise,
+            "steps": args.steps, "batch": args.batch, "window": args.window, "denoise": args.denoise,
             "model": ["--layers", str(args.layers), "--heads", str(args.heads), "--head-dim", str(args.head_dim),
                       "--transformer-patch", str(args.transformer_patch)],
             "checkpoint_every": 100}
@@ -515,6 +515,8 @@ def main(argv=None) -> int:
     parser.add_argument("--transformer-patch", type=int, default=4,
                         help="latent pixels per token side (4: 36 tokens a 96x96 frame, 0.55 s a step of 4 here)")
     parser.add_argument("--denoise", type=int, default=20, help="denoising steps per window")
+    parser.add_argument("--window", type=int, default=17,
+                        help="frames a training sample and a generated window hold (17: 3.4 s at 5 fps)")
     parser.add_argument("--truth-per-seed", type=int, default=1,
                         help="expanded trajectories of each seed replayed for their truth (and so generated)")
     parser.add_argument("--evaluate", type=int, default=30, help="most truth trajectories generated per row")

@@ -145,9 +145,23 @@ def _fail_to_import(monkeypatch, *modules):
     monkeypatch.setattr(importlib, "import_module", import_module)
 
 
-def test_torchcodec_decodes_where_it_loads(video_backend, monkeypatch):
+def _torchcodec_found_ffmpeg(monkeypatch, major):
+    """torchcodec imports; its core found FFmpeg ``major`` (None: it found none, as 0.17 says it)."""
+    core = types.ModuleType("torchcodec._core")
+    core.ffmpeg_major_version = major
     monkeypatch.setitem(sys.modules, "torchcodec.decoders", types.ModuleType("torchcodec.decoders"))
+    monkeypatch.setitem(sys.modules, "torchcodec._core", core)
+
+
+def test_torchcodec_decodes_where_it_loads(video_backend, monkeypatch):
+    _torchcodec_found_ffmpeg(monkeypatch, 5)
     assert video_backend() == "torchcodec"
+
+
+def test_a_torchcodec_that_imports_without_ffmpeg_is_not_chosen(video_backend, monkeypatch):
+    # torchcodec 0.17 imports where FFmpeg's libraries are missing and decodes nothing
+    _torchcodec_found_ffmpeg(monkeypatch, None)
+    assert video_backend() == "pyav"
 
 
 def test_without_ffmpeg_libraries_datasets_decode_with_pyav_quietly(video_backend, monkeypatch, seed_dir, capfd):

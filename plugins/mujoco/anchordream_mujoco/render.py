@@ -248,6 +248,9 @@ class MujocoRenderer(Renderer):
             self._buffers[key] = (np.empty((height, width, 3), np.uint8), np.empty((height, width), np.float32),
                                   np.empty((height, width), bool))
         rgb_buf, depth_buf, robot_buf = self._buffers[key]
+        # ours again, right before drawing: since _prepare another context may have been
+        # collected, and EGL's free() releases the thread's current context, whoever owns it
+        self._gl.make_current()
         mujoco.mjr_render(viewport, scene, ctx)
         mujoco.mjr_readPixels(rgb_buf, depth_buf, viewport, ctx)
         near, far = self._near, self._far
@@ -268,6 +271,7 @@ class MujocoRenderer(Renderer):
             scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 1
             scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 1
             try:
+                self._gl.make_current()
                 mujoco.mjr_render(viewport, scene, ctx)
                 mujoco.mjr_readPixels(rgb_buf, None, viewport, ctx)
             finally:

@@ -25,13 +25,15 @@ SCRIPT = textwrap.dedent("""
 
 @pytest.mark.parametrize("backend", ["egl", "osmesa"])
 def test_a_renderer_left_open_is_closed_at_exit_without_noise(backend):
+    from anchordream.gl import PACKAGES, backend_available
+
+    if not backend_available(backend):
+        pytest.skip(f"{backend} does not work on this machine: apt-get install {PACKAGES[backend]}")
     env = {**os.environ, "ANCHORDREAM_GL": backend}
     env.pop("MUJOCO_GL", None)
     env.pop("PYOPENGL_PLATFORM", None)
     done = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True,
                           timeout=120)
-    if done.returncode != 0 and "headless OpenGL" in done.stderr:
-        pytest.skip(f"no {backend} on this machine: {done.stderr.strip().splitlines()[-1]}")
     assert done.returncode == 0, done.stderr
     assert "rendered 2" in done.stdout
     # an EGL context left to interpreter teardown printed "Exception ignored in ... __del__"

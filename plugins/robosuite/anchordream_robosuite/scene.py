@@ -71,6 +71,9 @@ def import_robosuite():
     macros.IMAGE_CONVENTION = "opencv"
     import robosuite
 
+    from .gl_context import bind_render_contexts
+
+    bind_render_contexts()
     return robosuite
 
 
@@ -138,12 +141,8 @@ def make_env(task: str, *, cameras: list[str] = (), width: int = 128, height: in
 
 
 def observe(env) -> dict:
-    """The env's observations, its images drawn in its own GL context: robosuite makes that
-    context current only when it creates it, so once another renderer of this process (ours)
-    has drawn, robosuite's next images would come from the wrong context."""
-    context = getattr(env.sim, "_render_context_offscreen", None)
-    if context is not None:
-        context.gl_ctx.make_current()
+    """The env's observations of its current state, drawn afresh (each in the env's own GL
+    context: :mod:`anchordream_robosuite.gl_context`)."""
     return env._get_observations(force_update=True)
 
 
