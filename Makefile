@@ -1,6 +1,8 @@
 # make demo  - the whole pipeline on bundled data (sets up .venv on first use)
 # make test  - the test suite
-# make setup - .venv with the core, every plugin and embodiment (editable) and the test tools
+# make setup - .venv with the core, every plugin and embodiment (editable) and the test tools,
+#              at the versions constraints.txt locks
+# make upgrade - re-lock constraints.txt to the newest releases, if the suite passes on them
 
 VENV        := .venv
 PY          := $(VENV)/bin/python
@@ -11,40 +13,36 @@ WHEELHOUSE  ?= $(HOME)/.cache/anchordream/wheels
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: setup test demo bench clean
+.PHONY: setup test demo bench clean upgrade
 
 setup: $(STAMP)
 
-# PyPI has no pybullet wheel for Python 3.12, and its sdist compiles numpy support only when
-# numpy is importable at build time, which pip's isolated build hides (camera images then come
-# back as Python tuples, 2-3x slower to render). So pybullet is built once, with numpy, into a
-# wheelhouse, in a build venv of its own while pip installs everything else; the distributions
-# that need pybullet are installed last, from that wheel. A failed build falls back to pip's
-# own (slower) build and says so.
+# Every package at the exact version the suite last passed with (constraints.txt, hash-checked;
+# scripts/setup-venv says how, and what it does on another platform), the Debian packages the
+# project needs (scripts/system-packages: installed as root or with sudo, else the apt-get line
+# printed), then the project's distributions, editable. PyPI has no pybullet wheel for Python
+# 3.12 and its sdist compiles numpy support only when numpy is importable at build time, which
+# pip's isolated build hides (camera images then come back as Python tuples, 2-3x slower to
+# render): scripts/build-pybullet builds the locked version once per version and Python into a
+# wheelhouse, beside the rest of the install, and the distributions that need it come last.
 PYBULLET_DISTS := $(sort $(dir $(shell grep -l '"pybullet' $(addsuffix pyproject.toml,$(DISTS)))))
 OTHER_DISTS    := $(filter-out $(PYBULLET_DISTS),$(DISTS))
+SETUP_FILES    := pyproject.toml $(addsuffix pyproject.toml,$(DISTS)) constraints.txt \
+                  scripts/setup-venv scripts/system-packages scripts/build-pybullet
 
 # setuptools reports every editable install as a warning wall ("Editable installation ... be
 # careful with folders in your working directory"): how it installs, not a problem; only that
 # message is filtered, every other warning and error still prints
 $(STAMP): export PYTHONWARNINGS := ignore:Editable installation
-$(STAMP): pyproject.toml $(addsuffix pyproject.toml,$(DISTS)) scripts/build-pybullet
-	@if [ ! -x $(PY) ]; then \
-	  python="$$(scripts/find-python)" || exit 1; \
-	  echo "creating $(VENV) with $$python"; \
-	  "$$python" -m venv $(VENV); \
-	fi
-	$(PY) -m pip install --quiet --upgrade pip
-	@scripts/build-pybullet $(PY) $(WHEELHOUSE) > $(VENV)/pybullet-build.log 2>&1 & pid=$$!; \
-	$(PY) -m pip install --quiet -e ".[test]" $(addprefix -e ./,$(OTHER_DISTS)) || { kill $$pid; exit 1; }; \
-	wait $$pid || echo "warning: $$(tail -1 $(VENV)/pybullet-build.log); PyBullet renders stay 2-3x slower"
-	# robosuite without its pin mink==0.0.5 (numpy<2, against LeRobot's numpy>=2; mink serves only
-	# GR1's whole-body IK): plugins/robosuite/pyproject.toml lists robosuite's other requirements
-	$(PY) -m pip install --quiet --no-deps "robosuite==1.5.2"
-	$(PY) -m pip install --quiet --prefer-binary --find-links $(WHEELHOUSE) $(addprefix -e ./,$(PYBULLET_DISTS))
-	@$(PY) -c "import pybullet, sys; sys.exit(0 if pybullet.isNumpyEnabled() else 1)" 2>/dev/null \
-	  || echo "warning: pybullet has no numpy support; PyBullet renders stay 2-3x slower (see $(VENV)/pybullet-build.log)"
+$(STAMP): $(SETUP_FILES)
+	scripts/setup-venv $(VENV) $(WHEELHOUSE) locked "$(OTHER_DISTS)" "$(PYBULLET_DISTS)"
 	@touch $(STAMP)
+
+# the newest releases in a scratch environment, the suite run there, and constraints.txt
+# rewritten only when it passes; it prints what changed (make setup then brings .venv to it)
+upgrade: export PYTHONWARNINGS := ignore:Editable installation
+upgrade:
+	scripts/upgrade $(WHEELHOUSE) "$(OTHER_DISTS)" "$(PYBULLET_DISTS)" $(PYTEST_ARGS)
 
 # the suite runs on every core (pytest-xdist), at most 4: each worker holds its own models and
 # takes whole test modules (--dist loadgroup, each test in its module's xdist_group, see
@@ -63,4 +61,4 @@ bench: setup
 	@for b in benchmarks/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) .pytest_cache build *.egg-info
+	rm -rf $(VENV) .venv-upgrade .pytest_cache build *.egg-info
