@@ -65,13 +65,14 @@ def egl_device_count() -> int:
         return 0
     usable = 0
     egl.eglInitialize.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int)]
-    egl.eglTerminate.argtypes = [ctypes.c_void_p]
     for i in range(count.value):
         display = get_display(_EGL_PLATFORM_DEVICE_EXT, devices[i], None)
         major, minor = ctypes.c_int(), ctypes.c_int()
+        # left initialised, never terminated: EGL hands every caller of the process the same
+        # display of a device, so terminating it would end the contexts MuJoCo or robosuite
+        # made on it (EGL_BAD_DISPLAY at their next make_current); initialising twice is a no-op
         if display and egl.eglInitialize(display, ctypes.byref(major), ctypes.byref(minor)):
             usable += 1
-            egl.eglTerminate(display)
     return usable
 
 
