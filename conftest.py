@@ -1,7 +1,9 @@
 """The whole suite's defaults, for `make test` and a bare `pytest` alike.
 
 Headless GL: MuJoCo 3.9 without ``MUJOCO_GL`` tries GLFW, which needs a display, and every
-render test then fails with ``gladLoadGL error``; EGL (Mesa) renders on the CPU.
+render test then fails with ``gladLoadGL error``; EGL (Mesa) renders on the CPU, else OSMesa.
+On a machine with neither (their Debian packages absent: ``scripts/system-packages`` prints
+the line), a test that needs one is skipped with the project's own error as the reason.
 
 Threads: under pytest-xdist each worker would run torch (and the processes it starts) with
 one OpenMP thread per core, so N workers on N cores run N^2 spinning threads; the cosmos
@@ -16,8 +18,13 @@ import sys
 
 import pytest
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from anchordream.errors import AnchorDreamError  # noqa: E402
+from anchordream.gl import backend_available  # noqa: E402  (ctypes probes only: no GL import)
+
+os.environ.setdefault("MUJOCO_GL", next((b for b in ("egl", "osmesa") if backend_available(b)), "egl"))
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+#: the start of the errors anchordream.gl and the renderers raise when no headless GL works
+NO_GL = ("no headless OpenGL backend works", "cannot create a headless OpenGL context")
 
 if "PYTEST_XDIST_WORKER_COUNT" in os.environ:
     _share = max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"]))
@@ -41,3 +48,16 @@ def pytest_collection_modifyitems(items):
             module = item.nodeid.split("::")[0]
             group = next((name for folder, name in GROUPED.items() if module.startswith(folder)), module)
             item.add_marker(pytest.mark.xdist_group(group))
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A test that failed only because this machine has no headless GL is reported skipped,
+    with the error (which names the Debian package to install) as the reason."""
+    report = yield
+    excinfo = call.excinfo
+    if report.failed and excinfo is not None and excinfo.errisinstance(AnchorDreamError) \
+            and any(m in str(excinfo.value) for m in NO_GL):
+        report.outcome = "skipped"
+        report.longrepr = (str(item.path), item.location[1] or 0, f"Skipped: {excinfo.value}")
+    return report
