@@ -110,11 +110,13 @@ def schema() -> None:
     print(json.dumps(manifest_schema(), indent=2))
 
 
-from .commands.convert import convert_checkpoint_command  # noqa: E402  (command modules import lazily)
+from .commands.consistency import app as consistency_app  # noqa: E402  (command modules import lazily)
+from .commands.convert import convert_checkpoint_command  # noqa: E402
 from .commands.demo import demo_command  # noqa: E402
 from .commands.expand import expand_command  # noqa: E402
 from .commands.generate import generate  # noqa: E402
 from .commands.render import render_command  # noqa: E402
+from .commands.report import report_command  # noqa: E402
 from .commands.synthesize import synthesize_command  # noqa: E402
 from .commands.train import train_command  # noqa: E402
 
@@ -122,9 +124,11 @@ app.command(name="expand")(expand_command)
 app.command(name="render")(render_command)
 app.command(name="generate")(generate)
 app.command(name="synthesize")(synthesize_command)
+app.command(name="report")(report_command)
 app.command(name="train")(train_command)
 app.command(name="demo")(demo_command)
 app.command(name="convert-checkpoint")(convert_checkpoint_command)
+app.add_typer(consistency_app, name="consistency")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -87,7 +87,9 @@ def osmesa_available() -> bool:
 
 
 def backend_available(backend: str) -> bool:
-    """Whether ``backend`` (egl, osmesa) works on this machine, probed without importing GL."""
+    """Whether ``backend`` (egl, osmesa) works on this machine, probed without importing GL.
+    The probe loads Mesa (and with it its libLLVM) into the process: triton goes first."""
+    _load_triton_first()
     return egl_device_count() > 0 if backend == "egl" else osmesa_available()
 
 

@@ -153,6 +153,27 @@ def anchordream_register_demos(register):
     """
 
 
+@hookspec
+def anchordream_register_segmenters(register):
+    """Register robot segmenters: what tells which generated demos to trust
+    (:mod:`anchordream.consistency`).
+
+    Called when a segmenter is first looked up (``consistency.name``). ``factory(**params)``
+    must return an object with:
+
+    - ``train(frames, folder, restart=False, progress=None) -> dict``: fit to the labelled
+      frames ``frames()`` returns (a :class:`~anchordream.consistency.labels.LabelledFrames`:
+      the seed demos' real views and their renders' robot masks; called only when there is
+      training to do) and write the trained segmenter into the folder ``folder``, going on from
+      what an earlier call left there unless ``restart``; its ``segmenter.json`` is written
+      last and changes whenever the weights do. ``progress(step, loss)`` after each step.
+      Returns at least ``started_at`` and ``step`` (the steps it resumed at and reached),
+      ``loss`` (per step) and ``holdout_iou`` (on frames it did not train on, or None);
+    - ``load(folder)``: the trained segmenter, an object whose ``masks(frames)`` takes
+      (N, H, W, 3) uint8 frames of any size and returns (N, H, W) bool robot masks.
+    """
+
+
 #: kind name -> hook name; the order is the order ``anchordream plugins`` lists them in.
 KINDS = {
     "embodiment": "anchordream_register_embodiments",
@@ -164,4 +185,5 @@ KINDS = {
     "dataset_writer": "anchordream_register_dataset_writers",
     "executor": "anchordream_register_executors",
     "demo": "anchordream_register_demos",
+    "segmenter": "anchordream_register_segmenters",
 }

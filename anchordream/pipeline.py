@@ -66,7 +66,7 @@ RECORD = "pipeline.json"
 STAGE_KINDS = {
     "expand": {"dataset_reader", "embodiment", "operator", "executor"},
     "render": {"dataset_reader", "embodiment", "renderer", "executor"},
-    "generate": {"dataset_reader", "embodiment", "backbone", "executor"},
+    "generate": {"dataset_reader", "embodiment", "backbone", "executor", "segmenter"},
     "write": {"dataset_reader", "embodiment", "dataset_writer"},
     "train": {"dataset_reader", "embodiment", "renderer", "backbone", "trainer"},
 }
@@ -120,8 +120,11 @@ class Pipeline:
             "expand": lambda: (dump(m.seed), hashes.of(m.seed.path), embodiment_key(run, hashes), dump(m.expand),
                                run.versions("dataset_reader", "operator")),
             "render": lambda: (render_stage.settings(run, hashes),),
-            "generate": lambda: (generate_stage.settings(run, hashes), m.task),
-            "write": lambda: (dump(m.output), run.versions("dataset_writer")),
+            # the scores' settings only when set: a run without them keeps its fingerprints
+            "generate": lambda: (generate_stage.settings(run, hashes), m.task,
+                                 *([generate_stage.scorer(run, hashes).key] if m.consistency.segmenter else [])),
+            "write": lambda: (dump(m.output), run.versions("dataset_writer"),
+                              *([m.consistency.min_score] if m.consistency.min_score is not None else [])),
         }
         found: dict[str, str] = {}
         previous = None
@@ -204,15 +207,23 @@ class Pipeline:
             return None
         started = time.perf_counter()
         trajectories = self.trajectories()
-        path = self._write(trajectories)
-        self._mark("write", time.perf_counter() - started, dataset=str(path), episodes=len(trajectories))
+        path, written = self._write(trajectories)
+        self._mark("write", time.perf_counter() - started, dataset=str(path), **written)
         return path
 
-    def _write(self, trajectories, wait_for=None) -> Path:
+    def _write(self, trajectories, wait_for=None, index=None) -> tuple[Path, dict[str, Any]]:
+        """Write the dataset; ``index``: the generate stage's (live while it streams; else read
+        here). Returns its path and what the record keeps: episodes, and those left out."""
         target = self.out / write_stage.DATASET
         ours = self.record.get("stages", {}).get("write", {}).get("dataset") == str(target)
-        return write_stage.write(self.run_context, trajectories, self.provenance(), replace_ours=ours,
-                                 wait_for=wait_for)
+        index = generate_stage.read_index(self.run_context) if index is None else index
+        selection = write_stage.selection(self.run_context, index)
+        path = write_stage.write(self.run_context, trajectories, self.provenance(), replace_ours=ours,
+                                 wait_for=wait_for, index=index, selection=selection)
+        written = {"episodes": len(trajectories) - len(selection.dropped if selection else [])}
+        if selection is not None:
+            written["dropped"] = selection.dropped
+        return path, written
 
     def run(self, stages: tuple[str, ...] = STAGES, force: bool = False) -> dict[str, Any]:
         """Run ``stages`` in order, render, generate and write streamed into one another when
@@ -318,8 +329,8 @@ class Pipeline:
                     done["generate"] = result = videos.finish()
                     self._mark("generate", time.perf_counter() - started, **result)
             if writing:
-                done["write"] = path = self._write(trajectories, wait_for)
-                self._mark("write", time.perf_counter() - started, dataset=str(path), episodes=len(trajectories))
+                done["write"], written = self._write(trajectories, wait_for, videos.index)
+                self._mark("write", time.perf_counter() - started, dataset=str(done["write"]), **written)
             while unrecorded:
                 next_video()
         return done

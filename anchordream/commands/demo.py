@@ -2,8 +2,9 @@
 
 A demo task (``--task``) is registered by a plugin (``anchordream_register_demos``): it
 writes its inputs (seed dataset, model, manifest) into ``--out``; this command then runs
-expand -> render -> generate -> write on them, prints the summary and reads the dataset back
-with the lerobot reader, as a user's training would. ``piper`` (the core, the default):
+expand -> render -> generate -> write on them, prints the summary, reads the dataset back
+with the lerobot reader, as a user's training would, and writes the run's page
+(``report.html``, see report.py). ``piper`` (the core, the default):
 scripted PiPER seeds and a tiny random model, the plumbing alone; ``lift`` (the robosuite
 plugin): freshly recorded robosuite Lift seeds and the model trained here from scratch
 (``models/lift``; not yet good enough to paint the scene, see its README). Running it again reuses what is up to date.
@@ -32,6 +33,7 @@ def demo_command(
     """Run the whole pipeline on a demo task (default: PiPER, the plumbing with a random model)."""
     from ..pipeline import Pipeline
     from ..plugins import get_manager
+    from ..report import write_report
     from .synthesize import summary_table
 
     console = Console()
@@ -57,5 +59,7 @@ def demo_command(
                   f"cameras {', '.join(f'{c} {v.shape[2]}x{v.shape[1]}' for c, v in videos.items())}, "
                   f"robot {episodes[0].embodiment!r}, task {episodes[0].task!r}")
     first = sorted((pipeline.out / "generated").glob("*.png"))[:1]
-    console.print(f"look at: {pipeline.out / 'expand' / 'paths.png'} (expanded paths)"
+    report = write_report(pipeline.out)
+    console.print(f"look at: {report.path} (the run's page: videos, expansion, timings), "
+                  f"{pipeline.out / 'expand' / 'paths.png'} (expanded paths)"
                   + (f", {first[0]} (render | generated)" if first else ""))

@@ -28,10 +28,22 @@ def summary_table(pipeline, done: dict) -> Table:
                 f", {len(entry['warnings'])} warning(s)" if entry.get("warnings") else "")
         elif stage == "generate":
             text = f"{entry.get('generated_now')} videos generated, {entry.get('reused')} reused"
+            if entry.get("consistency"):
+                c = entry["consistency"]
+                text += f"; consistency score median {c['median']:.3f}, min {c['min']:.3f} ({c['plot']})"
         else:
             text = f"{entry.get('episodes')} episodes -> {entry.get('dataset')}"
+            if entry.get("dropped"):
+                text += f"; {len(entry['dropped'])} dropped (consistency score below min_score)"
         table.add_row(stage, text, f"{entry.get('seconds', 0):.1f}")
     return table
+
+
+def dropped_text(dropped: list[dict], min_score: float) -> str:
+    """The episodes the consistency filter left out, in one line (ids and scores, lowest first)."""
+    from ..consistency.filtering import Selection
+
+    return Selection(min_score, {}, list(dropped)).summary()
 
 
 def synthesize_command(
@@ -43,11 +55,18 @@ def synthesize_command(
     """Expand, render, generate and write the synthetic dataset; up-to-date stages are skipped.
 
     What the backbone can tell from its configuration (the render size and window against
-    the model) is checked before the first stage starts.
+    the model) is checked before the first stage starts. At the end it writes the run's
+    page, OUTPUT/report.html (see `anchordream report`).
     """
     from ..pipeline import Pipeline
+    from ..report import write_report
+    from .report import print_report
 
     chosen = tuple(s.strip() for s in stages.split(",") if s.strip())
     pipeline = Pipeline.from_manifest(manifest, stages=chosen)
     done = pipeline.run(chosen, force=force)
     Console().print(summary_table(pipeline, done))
+    dropped = pipeline.record.get("stages", {}).get("write", {}).get("dropped")
+    if "write" in done and dropped is not None:
+        print(f"consistency filter: {dropped_text(dropped, pipeline.manifest.consistency.min_score)}")
+    print_report(write_report(pipeline.out))

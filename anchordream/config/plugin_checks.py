@@ -15,6 +15,7 @@ from ..errors import ManifestError, ManifestErrors, PluginError
 from .messages import field_errors, param_message
 from .schema import (
     BackboneConfig,
+    ConsistencyConfig,
     EmbodimentConfig,
     ExecutionConfig,
     Manifest,
@@ -91,6 +92,10 @@ def _refs_in_data(data: dict) -> list[Ref]:
     backbone = section("backbone").get("name", BackboneConfig.model_fields["name"].default)
     if isinstance(data.get("train"), dict) and isinstance(backbone, str):
         refs.append(("trainer", backbone, ("train",), params("trainer", data["train"])))
+    consistency = section("consistency")
+    segmenter = consistency.get("name", ConsistencyConfig.model_fields["name"].default)
+    if consistency.get("segmenter") is not None and isinstance(segmenter, str):
+        refs.append(("segmenter", segmenter, ("consistency",), params("segmenter", consistency)))
     operators = section("expand").get("operators")
     for i, op in enumerate(operators if isinstance(operators, list) else []):
         if isinstance(op, dict) and isinstance(op.get("name"), str):
@@ -131,6 +136,8 @@ def _errors(refs: list[Ref], file: str, lines: dict, manager) -> list[ManifestEr
 def _name_path(kind: str, path: tuple) -> tuple:
     if kind == "trainer":  # a trainer is looked up by the backbone's name
         return ("backbone", "name")
+    if kind == "segmenter":
+        return (*path, "name")
     return (*path, _SECTIONS[kind][2] if kind in _SECTIONS else "name")
 
 

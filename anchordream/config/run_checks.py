@@ -11,6 +11,9 @@ returns the problems the backbone will meet generating frames of ``frame_shape``
 width of the tiled frame: every camera's view, tiled by ``backbone.generation.tile_mode``)
 in windows of ``window`` frames, one line each, empty when it will run. It reads
 configuration files only: no weights, no torch. A model without ``check_run`` is not asked.
+
+A ``consistency.segmenter`` that holds no trained segmenter is found here too, before the
+render stage runs.
 """
 
 from __future__ import annotations
@@ -60,6 +63,20 @@ def _checks_runs(component) -> bool:
     return hasattr(component.params_model(), "check_run")
 
 
+def segmenter_errors(manifest: Manifest) -> list[ManifestError]:
+    """``consistency.segmenter`` set to a folder that holds no trained segmenter (what the
+    generate stage would find only after rendering): an error on that field's line."""
+    from ..consistency.segmenters import is_trained
+
+    folder = manifest.consistency.segmenter
+    if folder is None or is_trained(folder):
+        return []
+    return [ManifestError(str(manifest.source or "<manifest>"), "consistency.segmenter",
+                          f"{folder} holds no trained robot segmenter; train it with `anchordream consistency train "
+                          f"{manifest.source or 'MANIFEST'}` (or remove consistency.segmenter: no scores then)",
+                          line_for(manifest._lines, ("consistency", "segmenter")))]
+
+
 def check_run(manifest: Manifest, frame_shape: Callable[[], tuple[int, int]], manager=None) -> None:
     """Raise every problem the manifest's backbone foresees for this run, one line each.
 
@@ -67,4 +84,4 @@ def check_run(manifest: Manifest, frame_shape: Callable[[], tuple[int, int]], ma
     backbone has run checks, because it builds the cameras (and with them the embodiment,
     whose default cameras a bare camera name picks). Call it after :func:`validate_manifest`.
     """
-    ManifestErrors.raise_if_any(run_errors(manifest, frame_shape, manager))
+    ManifestErrors.raise_if_any(run_errors(manifest, frame_shape, manager) + segmenter_errors(manifest))

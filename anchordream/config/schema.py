@@ -21,6 +21,7 @@ from pydantic import (
     Field,
     PrivateAttr,
     ValidationInfo,
+    field_validator,
     model_validator,
 )
 
@@ -223,6 +224,37 @@ class TrainConfig(Strict):
     params: Params = Field(default_factory=dict)
 
 
+class ConsistencyConfig(Strict):
+    """Which generated demos to trust: a robot segmenter, trained on the seed demos (each frame
+    labelled by the render of its own trajectory), finds the robot in every generated frame;
+    a window's score is the IoU of that mask with the render's, an episode's its worst window's
+    (``generated/index.json``, the dataset's provenance)."""
+
+    segmenter: OutputFolder | None = Field(
+        None, description="the robot segmenter's folder: `anchordream consistency train` writes it, the "
+                          "generate stage scores every video with it; none: no score")
+    name: str = Field("unet", description="segmenter plugin")
+    params: Params = Field(default_factory=dict, description="the segmenter's parameters (its size, training, device)")
+    min_score: float | None = Field(
+        None, description="keep only the episodes whose score (worst window's IoU, 0 to 1) is at least this; "
+                          "the others are left out of the dataset and listed in the run's summary")
+
+    @field_validator("min_score")
+    @classmethod
+    def _an_iou(cls, value: float | None) -> float | None:
+        if value is not None and not 0 <= value <= 1:
+            raise ValueError(f"must be between 0 and 1 (an IoU of robot masks), got {value}; try 0.5")
+        return value
+
+    @model_validator(mode="after")
+    def _filter_needs_segmenter(self) -> ConsistencyConfig:
+        if self.min_score is not None and self.segmenter is None:
+            raise ValueError("min_score filters by the robot segmenter's score, but no segmenter is set: set "
+                             "consistency.segmenter (a folder `anchordream consistency train` writes) or remove "
+                             "min_score")
+        return self
+
+
 class OutputConfig(Strict):
     path: OutputFolder = Field(Path("output"), description="output folder")
     writer: str = Field("lerobot", description="dataset_writer plugin")
@@ -252,6 +284,8 @@ class Manifest(Strict):
     train: TrainConfig | None = None
     output: OutputConfig = Field(default_factory=dict)
     execution: ExecutionConfig = Field(default_factory=dict)
+    consistency: ConsistencyConfig = Field(default_factory=dict,
+                                           description="scoring generated videos against their renders")
 
     # where the manifest was read from, and the line of each field (not part of the schema)
     _source: Path | None = PrivateAttr(None)
@@ -295,6 +329,8 @@ class Manifest(Strict):
             refs.insert(1, ("embodiment", self.embodiment.name, ("embodiment",), self.embodiment.params))
         if self.train is not None:
             refs.append(("trainer", self.backbone.name, ("train",), self.train.params))
+        if self.consistency.segmenter is not None:
+            refs.append(("segmenter", self.consistency.name, ("consistency",), self.consistency.params))
         for i, op in enumerate(self.expand.operators):
             refs.append(("operator", op.name, ("expand", "operators", i), op.params))
         return refs

@@ -16,6 +16,12 @@ A video's key is its render's key (the trajectory and the render settings), the 
 settings (section, plugin version, the contents of the model and adapter folders) and the
 prompt: only videos whose key changed are generated again; those of trajectories that are
 gone are removed.
+
+With ``consistency.segmenter`` set, every video is scored (:mod:`anchordream.consistency`):
+its index entry's ``consistency`` holds the worst window's robot IoU against the render's
+mask (``score``), the mean and every window's, and the segmenter's key. The worker scores
+the video it made; a video kept from before whose score was made by another segmenter (or
+none) is scored here. ``consistency.png`` beside the index plots the scores' distribution.
 """
 
 from __future__ import annotations
@@ -30,11 +36,14 @@ from typing import Any
 import numpy as np
 
 from .. import atomic
+from ..consistency.score import Scorer, plot_scores
+from ..consistency.segmenters import is_trained, segmenter_key
 from ..errors import AnchorDreamError
 from ..executors import map_with_state
 from ..fingerprints import ContentHashes, digest
 from ..generation import GenerationSettings
 from ..plugins import get_manager
+from ..robot_masks import mask_path, read_mask
 from ..tiling import tile, untile
 from ..trajectory import Trajectory
 from ..video import contact_sheet, read_video, write_video
@@ -42,6 +51,8 @@ from .render import RENDERS, records, render_keys
 
 GENERATED = "generated"
 INDEX = "index.json"
+#: the histogram of the videos' consistency scores, beside the index
+SCORES_PLOT = "consistency.png"
 
 
 def build_backbone(run) -> Any:
@@ -76,11 +87,21 @@ class GenerateJob:
     settings: GenerationSettings
     prompt: str
     key: str
+    #: scores the video against the render's mask (None: no segmenter configured)
+    scorer: Scorer | None = None
+    #: the video is kept: only its score is to be made (once its render, being made again, is)
+    score_only: bool = False
 
 
 def generate_job(backbone, job: GenerateJob) -> dict[str, Any]:
-    """Generate one video and its contact sheet (each written atomically); returns its index entry."""
+    """Generate one video and its contact sheet (each written atomically); returns its index
+    entry (with the video's consistency score when the job has a scorer). A ``score_only``
+    job scores the video already there."""
     traj, layout = job.trajectory, job.layout
+    if job.score_only:
+        video, _ = read_video(job.out_dir / f"{traj.id}.mp4")
+        return {"id": traj.id, "key": job.key, "frames": len(video), "prompt": job.prompt,
+                "consistency": score_video(job.scorer, video, job.render_path.parent, traj.id, layout)}
     render, _ = read_video(job.render_path)
     if render.shape[1:3] != layout.frame_shape:
         raise AnchorDreamError(
@@ -91,7 +112,58 @@ def generate_job(backbone, job: GenerateJob) -> dict[str, Any]:
     write_video(job.out_dir / f"{traj.id}.mp4", video, traj.fps)
     contact_sheet(np.concatenate([render, video], axis=2), job.out_dir / f"{traj.id}.png",
                   columns=3, max_frames=6, title=f"{traj.id}: render | generated")
-    return {"id": traj.id, "key": job.key, "frames": len(video), "prompt": job.prompt}
+    entry = {"id": traj.id, "key": job.key, "frames": len(video), "prompt": job.prompt}
+    if job.scorer is not None:
+        entry["consistency"] = score_video(job.scorer, video, job.render_path.parent, traj.id, layout)
+    return entry
+
+
+def score_video(scorer: Scorer, video: np.ndarray, renders: Path, trajectory_id: str, layout) -> dict[str, Any]:
+    """The consistency score of a tiled generated video against its render's robot mask."""
+    mask = read_mask(mask_path(renders, trajectory_id))
+    return scorer.score(untile(video, layout), [v[..., 0] for v in untile(mask[..., None], layout)])
+
+
+def scorer(run, hashes: ContentHashes) -> Scorer | None:
+    """What scores the run's videos: the segmenter trained in ``consistency.segmenter`` (None
+    when not set), under its key, in the run's generation windows."""
+    c = run.manifest.consistency
+    if c.segmenter is None:
+        return None
+    if not is_trained(c.segmenter):
+        raise AnchorDreamError(f"consistency.segmenter: {c.segmenter} holds no trained robot segmenter; train it "
+                               "with `anchordream consistency train MANIFEST` (or remove consistency.segmenter)")
+    g = run.manifest.backbone.generation
+    return Scorer(c.name, dict(c.params), c.segmenter, segmenter_key(run, hashes), g.window, g.condition_frames)
+
+
+def score_recorded(run, index: dict[str, Any], scoring: Scorer | None, ids: Collection[str]) -> int:
+    """Bring the scores of the recorded videos ``ids`` in line with ``scoring``: each made by
+    another segmenter (or none) is made now from its video; with no scorer, scores are
+    dropped. Returns how many were scored."""
+    out_dir = run.out / GENERATED
+    count = 0
+    for i in ids:
+        entry = index.get(i)
+        if entry is None:
+            continue
+        if scoring is None:
+            entry.pop("consistency", None)
+        elif entry.get("consistency", {}).get("segmenter") != scoring.key:
+            video, _ = read_video(out_dir / f"{i}.mp4")
+            entry["consistency"] = score_video(scoring, video, run.out / RENDERS, i, run.layout)
+            count += 1
+    return count
+
+
+def plot_index_scores(run, index: dict[str, Any]) -> Path | None:
+    """``consistency.png``: the scores' histogram (with ``consistency.min_score``), if any are scored."""
+    scores = {i: e["consistency"]["score"] for i, e in index.items() if "consistency" in e}
+    path = run.out / GENERATED / SCORES_PLOT
+    if not scores:
+        path.unlink(missing_ok=True)
+        return None
+    return plot_scores(scores, path, run.manifest.consistency.min_score, title=run.manifest.name)
 
 
 def generation_settings(run) -> GenerationSettings:
@@ -119,10 +191,16 @@ def video_keys(run, trajectories: list[Trajectory], hashes: ContentHashes,
     return {t.id: digest(renders[t.id], common, run.prompt(t)) for t in trajectories}
 
 
+def read_index(run) -> dict[str, Any]:
+    """The generate stage's record: per trajectory id, its video's key, prompt and score ({} if none)."""
+    path = run.out / GENERATED / INDEX
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
 def remove_others(out_dir: Path, index: dict[str, Any], ids: set[str]) -> None:
     """Remove the videos of trajectories that no longer exist."""
     for path in [*out_dir.glob("*.mp4"), *out_dir.glob("*.png")]:
-        if path.stem not in ids and not path.name.startswith("."):
+        if path.stem not in ids and not path.name.startswith(".") and path.name != SCORES_PLOT:
             path.unlink()
     for gone in set(index) - ids:
         del index[gone]
@@ -136,6 +214,7 @@ class GeneratePlan:
     index: dict[str, Any]
     jobs: list[GenerateJob]
     videos: int
+    run: Any = None
 
     def record(self, entry: dict[str, Any]) -> None:
         """Record a finished job's video in the index, at once: an interrupted run resumes here."""
@@ -147,7 +226,13 @@ class GeneratePlan:
         """Once every job is recorded: clear what killed workers left; returns the stage's result."""
         if self.jobs:
             atomic.remove_stale_temporaries(self.index_path.parent)  # the run holds the output's lock
-        return {"videos": self.videos, "generated_now": len(self.jobs), "reused": self.videos - len(self.jobs)}
+        made = sum(not job.score_only for job in self.jobs)
+        result = {"videos": self.videos, "generated_now": made, "reused": self.videos - made}
+        if self.run is not None and plot_index_scores(self.run, self.index) is not None:
+            scores = [e["consistency"]["score"] for e in self.index.values() if "consistency" in e]
+            result["consistency"] = {"scored": len(scores), "min": min(scores), "median": float(np.median(scores)),
+                                     "plot": str(self.index_path.parent / SCORES_PLOT)}
+        return result
 
 
 def plan(run, trajectories: list[Trajectory], hashes: ContentHashes, force: bool = False,
@@ -161,13 +246,43 @@ def plan(run, trajectories: list[Trajectory], hashes: ContentHashes, force: bool
     index = json.loads(index_path.read_text()) if index_path.is_file() and not force else {}
     keys = video_keys(run, trajectories, hashes, rendering)
     remove_others(out_dir, index, set(keys))
-    atomic.write_json(index_path, index)
     todo = [t for t in trajectories
             if index.get(t.id, {}).get("key") != keys[t.id] or not (out_dir / f"{t.id}.mp4").is_file()]
+    scoring = scorer(run, hashes)
+    making = {t.id for t in todo}
+    kept = set(keys) - making
+    # a kept video whose render is being made again (a run from before renders kept their
+    # masks) is scored once that render is: a job of its own
+    rescore = {i for i in kept if i in rendering and scoring is not None
+               and index[i].get("consistency", {}).get("segmenter") != scoring.key}
+    score_recorded(run, index, scoring, kept - rescore)
+    atomic.write_json(index_path, index)
     base = generation_settings(run)
+    to_do = making | rescore
     jobs = [GenerateJob(t, run.out / RENDERS / f"{t.id}.mp4", out_dir, run.layout,
-                        dataclasses.replace(base, fps=t.fps), run.prompt(t), keys[t.id]) for t in todo]
-    return GeneratePlan(index_path, index, jobs, len(trajectories))
+                        dataclasses.replace(base, fps=t.fps), run.prompt(t), keys[t.id], scoring,
+                        score_only=t.id in rescore)
+            for t in trajectories if t.id in to_do]
+    return GeneratePlan(index_path, index, jobs, len(trajectories), run)
+
+
+def rescore(run, hashes: ContentHashes) -> dict[str, Any]:
+    """Score every recorded video whose score is not the current segmenter's (``anchordream
+    consistency score``); writes the index and the histogram. Returns the scores by id."""
+    index_path = run.out / GENERATED / INDEX
+    if not index_path.is_file():
+        raise AnchorDreamError(f"{index_path} does not exist: no videos were generated in {run.out}; run "
+                               "`anchordream synthesize MANIFEST` first")
+    scoring = scorer(run, hashes)
+    if scoring is None:
+        raise AnchorDreamError("consistency.segmenter is not set; set it to the folder `anchordream consistency "
+                               "train MANIFEST` wrote")
+    index = json.loads(index_path.read_text())
+    made = [i for i in index if (run.out / GENERATED / f"{i}.mp4").is_file()]
+    scored_now = score_recorded(run, index, scoring, made)
+    atomic.write_json(index_path, index)
+    plot = plot_index_scores(run, index)
+    return {"scores": {i: index[i]["consistency"] for i in made}, "scored_now": scored_now, "plot": plot}
 
 
 def generate(run, trajectories: list[Trajectory], hashes: ContentHashes, force: bool = False) -> dict[str, Any]:

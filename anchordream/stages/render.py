@@ -3,7 +3,8 @@
 Trajectories come from ``<output>/trajectories/`` (what the expansion stage writes) or,
 when that folder does not exist, from the seed demos (:func:`~anchordream.stages.seeds.read_seeds`).
 Each trajectory becomes ``<output>/renders/<id>.mp4`` (all cameras
-tiled by the run's layout) and ``<id>.png`` (a contact sheet); ``render_report.json`` lists every file, the
+tiled by the run's layout), ``<id>.png`` (a contact sheet) and ``masks/<id>.safetensors`` (the
+robot's mask, tiled alike: :mod:`anchordream.robot_masks`); ``render_report.json`` lists every file, the
 robot's image coverage per camera, and a warning for each camera that never sees the
 robot. Trajectories are rendered in parallel through the manifest's executor; each worker
 process builds the renderer once and, on a CPU, renders with its share of the cores
@@ -29,6 +30,8 @@ from ..camera import CameraSpec
 from ..errors import AnchorDreamError
 from ..fingerprints import HASHES, ContentHashes, digest, embodiment_key, trajectory_key
 from ..plugins import get_manager
+from ..robot_masks import FOLDER as MASKS
+from ..robot_masks import mask_path, write_mask
 from ..tiling import TileLayout, tile
 from ..trajectory import Trajectory, load_trajectories
 from .seeds import read_seeds
@@ -83,6 +86,8 @@ def render_job(job: RenderJob) -> dict[str, Any]:
     traj = job.trajectory
     video = write_video(job.out_dir / f"{traj.id}.mp4", frames, traj.fps, quality=job.quality)
     sheet = contact_sheet(frames, job.out_dir / f"{traj.id}.png", title=f"{traj.id} ({result.renderer})")
+    write_mask(mask_path(job.out_dir, traj.id), tile([result[c.name].mask[..., None] for c in job.cameras],
+                                                    job.layout)[..., 0])
     cameras = {name: {"mean_coverage": float(v.coverage.mean()),
                       "frames_with_robot": int(v.mask.any(axis=(1, 2)).sum())}
                for name, v in result.views.items()}
@@ -143,7 +148,8 @@ def records(run) -> dict[str, dict[str, Any]]:
 
 def remove_others(out_dir: Path, ids: set[str]) -> None:
     """Remove the renders of trajectories that no longer exist."""
-    for path in [*out_dir.glob("*.mp4"), *out_dir.glob("*.png"), *(out_dir / INDEX).glob("*.json")]:
+    for path in [*out_dir.glob("*.mp4"), *out_dir.glob("*.png"), *(out_dir / INDEX).glob("*.json"),
+                 *(out_dir / MASKS).glob("*.safetensors")]:
         if path.stem not in ids and not path.name.startswith("."):
             path.unlink()
 
@@ -183,7 +189,7 @@ def plan(run, executor, hashes: ContentHashes | None = None, force: bool = False
     remove_others(out_dir, set(keys))
     made = {} if force else records(run)
     kept = {i: e for i, e in made.items() if e.get("key") == keys.get(i)
-            and (out_dir / f"{i}.mp4").is_file() and (out_dir / f"{i}.png").is_file()}
+            and all(p.is_file() for p in (out_dir / f"{i}.mp4", out_dir / f"{i}.png", mask_path(out_dir, i)))}
     todo = [t for t in found if t.id not in kept]
     threads = worker_render_threads(executor, len(todo))
     jobs = [RenderJob(t, run.cameras, run.layout, out_dir, manifest.render.renderer, run.embodiment,

@@ -31,7 +31,8 @@ from .seeds import read_seeds_report, seed_reader
 
 @dataclass
 class TrainingEpisode:
-    """One seed episode, tiled: real frames and the render, (T, H, W, 3) uint8 each."""
+    """One seed episode, tiled: real frames and the render, (T, H, W, 3) uint8 each, and the
+    render's robot mask (T, H, W) bool, tiled alike (what labels a robot segmenter's frames)."""
 
     id: str
     real: np.ndarray
@@ -39,6 +40,7 @@ class TrainingEpisode:
     features: np.ndarray   # (T, 8) trajectory features (generation.features)
     prompt: str
     fps: float
+    mask: np.ndarray | None = None
 
 
 @dataclass
@@ -128,7 +130,8 @@ class TrainingPairs:
         del real
         rendered = renderer.render(traj, [scaled_camera(c, height, width) for c in run.cameras])
         render = tile([rendered[c.name].rgb for c in run.cameras], layout)
-        return TrainingEpisode(traj.id, tiled, render, summary.features, summary.prompt, traj.fps)
+        mask = tile([rendered[c.name].mask[..., None] for c in run.cameras], layout)[..., 0]
+        return TrainingEpisode(traj.id, tiled, render, summary.features, summary.prompt, traj.fps, mask)
 
 
 def training_pairs(run) -> TrainingPairs:

@@ -14,18 +14,24 @@ pipeline wrote before (:func:`anchordream.atomic.replace_dir`): a run killed at 
 leaves the old dataset or the new one there. Anybody else's folder is never overwritten.
 The writer may start before the videos are all made: ``anchordream synthesize`` hands it each
 episode, in the trajectories' order, as soon as its video is (``wait_for``).
+
+Each episode's consistency score (``generated/index.json``, see :mod:`anchordream.consistency`)
+goes into its provenance. With ``consistency.min_score`` set, an episode scored below it is
+left out (:class:`~anchordream.consistency.filtering.Selection`); the provenance lists the
+episodes left out, with their scores.
 """
 
 from __future__ import annotations
 
 import inspect
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .. import atomic
+from ..consistency.filtering import Selection
 from ..errors import AnchorDreamError
 from ..plugins import get_manager
 from ..tiling import untile
@@ -63,26 +69,41 @@ def robot_type(trajectories: list[Trajectory], robot) -> str:
     return recorded or robot.name
 
 
-def episodes(run, trajectories: list[Trajectory],
-             wait_for: Callable[[Trajectory], None] | None = None) -> Iterator[dict[str, Any]]:
+def selection(run, index: Mapping[str, Any]) -> Selection | None:
+    """The filter ``consistency.min_score`` asks for, over the generate stage's ``index`` (None: keep all)."""
+    min_score = run.manifest.consistency.min_score
+    return None if min_score is None else Selection(min_score, index)
+
+
+def episodes(run, trajectories: list[Trajectory], wait_for: Callable[[Trajectory], None] | None = None,
+             index: Mapping[str, Any] | None = None, selection: Selection | None = None) -> Iterator[dict[str, Any]]:
     """The episodes, in the order of ``trajectories``; ``wait_for(traj)`` returns once its
-    video is there (the pipeline generates them while the writer writes)."""
+    video is there (the pipeline generates them while the writer writes); ``index``: the
+    generate stage's (the videos' scores); ``selection``: which episodes to keep."""
     m = run.manifest
+    index = {} if index is None else index
     for traj in trajectories:
         if wait_for is not None:
             wait_for(traj)
+        if selection is not None and not selection.keeps(traj.id):
+            continue
         frames, _ = read_video(run.out / "generated" / f"{traj.id}.mp4")
+        score = index.get(traj.id, {}).get("consistency")
         yield {"videos": {c.name: v for c, v in zip(run.cameras, untile(frames, run.layout))},
                "task": traj.task or m.seed.task or m.task or "",
                "provenance": {"id": traj.id, "seed_id": traj.provenance.get("seed_id"),
-                              "seed_episode": traj.provenance.get("episode")},
+                              "seed_episode": traj.provenance.get("episode"),
+                              **({"consistency": score["score"]} if score else {})},
                **state_and_action(traj, run.embodiment)}
 
 
 def write(run, trajectories: list[Trajectory], provenance: dict[str, Any], replace_ours: bool,
-          wait_for: Callable[[Trajectory], None] | None = None) -> Path:
+          wait_for: Callable[[Trajectory], None] | None = None, index: Mapping[str, Any] | None = None,
+          selection: Selection | None = None) -> Path:
     """Write the dataset to ``<output>/dataset``; ``replace_ours``: an existing one is ours;
-    ``wait_for(traj)``: called before each episode is read, returns once its video is there."""
+    ``wait_for(traj)``: called before each episode is read, returns once its video is there;
+    ``index``: the generate stage's (scores, into the provenance); ``selection``: the episodes
+    to keep (its ``dropped`` lists the others once this returns)."""
     m = run.manifest
     target = run.out / DATASET
     fps = {t.fps for t in trajectories}
@@ -91,11 +112,30 @@ def write(run, trajectories: list[Trajectory], provenance: dict[str, Any], repla
     if (target.exists() or target.is_symlink()) and not replace_ours:
         raise AnchorDreamError(f"{target} exists and was not written by this pipeline; move it away")
     writer = get_manager().create("dataset_writer", m.output.writer, **m.output.params)
+    index = {} if index is None else index
     with atomic.staging_dir(target) as staging:
         extra = {"seeds": m.seed.path} if "seeds" in inspect.signature(writer.write).parameters else {}
-        writer.write(staging, episodes(run, trajectories, wait_for), fps.pop(),
-                     robot_type=robot_type(trajectories, run.embodiment), **extra)
+        try:
+            writer.write(staging, episodes(run, trajectories, wait_for, index, selection), fps.pop(),
+                         robot_type=robot_type(trajectories, run.embodiment), **extra)
+        except AnchorDreamError:
+            if selection is not None and len(selection.dropped) == len(trajectories):
+                best = max(d["score"] for d in selection.dropped)
+                raise AnchorDreamError(f"every episode scored below consistency.min_score {selection.min_score:g} "
+                                       f"(the best {best:.3f}): no dataset written; lower min_score or look at "
+                                       f"{run.out / 'generated'} (consistency.png, index.json)") from None
+            raise
+        dropped = {d["id"] for d in selection.dropped} if selection is not None else set()
         (staging / "meta").mkdir(exist_ok=True)
-        atomic.write_json(staging / "meta" / PROVENANCE,
-                          {**provenance, "trajectories": [{"id": t.id, **t.provenance} for t in trajectories]})
+        atomic.write_json(staging / "meta" / PROVENANCE, {
+            **provenance,
+            "trajectories": [{"id": t.id, **t.provenance, **_score(index, t.id)}
+                             for t in trajectories if t.id not in dropped],
+            **({"consistency": {"min_score": selection.min_score, "dropped": list(selection.dropped)}}
+               if selection is not None else {})})
     return target
+
+
+def _score(index: Mapping[str, Any], trajectory_id: str) -> dict[str, Any]:
+    score = index.get(trajectory_id, {}).get("consistency")
+    return {"consistency": {k: v for k, v in score.items() if k != "segmenter"}} if score else {}
