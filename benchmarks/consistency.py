@@ -22,7 +22,11 @@ truth replays of the expanded trajectories, the full model and its generated vid
 4. **(c)** Spearman's rho between the score and the robot PSNR (inside the render's mask,
    against the truth; validity.py's measure) per generated episode;
 5. **(d)** the scoring time per frame against the generate stage's (the full model generating
-   ``--time-episodes`` episodes in the same process, at the same thread count).
+   ``--time-episodes`` episodes in the same process, at the same thread count);
+6. **(e)** the filter's effect: the generated episodes kept by ``min_score`` (``--min-score``;
+   default the median score, so half are kept) against those dropped, on validity.py's measures:
+   the cube's error at the grasp (cm on the table plane, the generated cube found by the colour
+   detector; lost counts as 30 cm) and the robot PSNR.
 
 Prints the figures and writes ``results.json`` and ``scores.png`` (the score distributions)
 under ``--out``.
@@ -141,6 +145,26 @@ def pair_scores(score, videos: dict[str, np.ndarray], masks: dict[str, np.ndarra
     return matched, shuffled
 
 
+#: a cube the detector does not find counts as this far off (cm), as in validity.py's curves
+LOST_CM = 30.0
+
+
+def grasp_errors(cam, generated: dict, truth: dict, trajectories: dict) -> dict[str, float]:
+    """Per generated episode, the cube's error at the grasp frame (cm on the plane of the cube's
+    centre), the generated cube found by the colour detector, the truth's by its label."""
+    from anchordream_robosuite.fidelity import ColourDetector, label_centroids, position_errors
+
+    detector, out = ColourDetector(), {}
+    for i, video in generated.items():
+        e, traj = truth[i], trajectories[i]
+        frame = min(traj.key_states[0].frame if traj.key_states else len(traj) // 2, len(video) - 1,
+                    len(e["frames"]) - 1)
+        _, metres = position_errors(cam, label_centroids(e["labels"][frame:frame + 1], e["cube_label"]),
+                                    detector.centroids(video[frame:frame + 1]), float(e["cube_positions"][0][2]))
+        out[i] = LOST_CM if np.isinf(metres[0]) else float(metres[0] * 100)   # NaN: no cube in the truth
+    return out
+
+
 def plot(path: Path, groups: dict[str, list[float]]) -> None:
     import matplotlib
 
@@ -166,6 +190,9 @@ def main(argv=None) -> int:
     parser.add_argument("--steps", type=int, default=1500, help="segmenter training steps")
     parser.add_argument("--shuffles", type=int, default=3, help="other renders each video is scored against")
     parser.add_argument("--time-episodes", type=int, default=3, help="episodes generated to time the generate stage")
+    parser.add_argument("--generated", type=Path, default=None,
+                        help="the generated videos to score (default: RUN/generated/full-step<highest>)")
+    parser.add_argument("--min-score", type=float, default=None, help="(e)'s threshold (default: the median score)")
     args = parser.parse_args(argv)
     run = args.run.resolve()
     out = (args.out or run / "consistency").resolve()
@@ -213,7 +240,8 @@ def main(argv=None) -> int:
     results["b_truth"] = {"auc": roc_auc(list(t_matched.values()), sum(t_shuffled.values(), [])),
                           "matched_median": float(np.median(list(t_matched.values()))),
                           "shuffled_median": float(np.median(sum(t_shuffled.values(), [])))}
-    full = sorted((run / "generated").glob("full-step*"), key=lambda p: int(p.name.rsplit("step", 1)[1]))
+    full = [args.generated.resolve()] if args.generated else \
+        sorted((run / "generated").glob("full-step*"), key=lambda p: int(p.name.rsplit("step", 1)[1]))
     groups = {"truth, own render": list(t_matched.values()), "truth, another's render": sum(t_shuffled.values(), [])}
     if full:
         from safetensors.numpy import load_file
@@ -245,6 +273,19 @@ def main(argv=None) -> int:
         ids = sorted(psnr)
         results["c"] = {"spearman_score_vs_robot_psnr": spearman([g_matched[i] for i in ids], [psnr[i] for i in ids]),
                         "episodes": len(ids), "robot_psnr_mean": float(np.mean(list(psnr.values())))}
+        # (e) the filter: the episodes it keeps against those it drops, on the truth-based measures
+        grasp_cm = grasp_errors(camera(run), generated, by_id, trajectories)
+        threshold = args.min_score if args.min_score is not None else float(np.median([g_matched[i] for i in ids]))
+        kept = [i for i in ids if g_matched[i] >= threshold]
+        dropped = [i for i in ids if g_matched[i] < threshold]
+
+        def summary(group):
+            return {"episodes": len(group), "grasp_cm_median": float(np.nanmedian([grasp_cm[i] for i in group])),
+                    "robot_psnr_mean": float(np.mean([psnr[i] for i in group]))} if group else {"episodes": 0}
+
+        results["e"] = {"min_score": threshold, "kept": summary(kept), "dropped": summary(dropped),
+                        "spearman_score_vs_grasp_cm": spearman([g_matched[i] for i in ids if np.isfinite(grasp_cm[i])],
+                                                               [grasp_cm[i] for i in ids if np.isfinite(grasp_cm[i])])}
         # (d) scoring time against the generate stage's, same process, same threads
         model = run / "models" / "full" / "train" / "model"
         if model.is_dir() and args.time_episodes:
@@ -297,6 +338,15 @@ def report(r: dict, out: Path) -> str:
         lines.append(f"(c) Spearman rho, score vs robot PSNR per generated episode: "
                      f"{c['spearman_score_vs_robot_psnr']:.3f} ({c['episodes']} episodes, mean robot PSNR "
                      f"{c['robot_psnr_mean']:.1f} dB)")
+    if "e" in r:
+        e = r["e"]
+        lines.append(f"(e) filter at min_score {e['min_score']:.3f}: kept {e['kept']['episodes']}, dropped "
+                     f"{e['dropped']['episodes']}; cube error at the grasp (median) kept "
+                     f"{e['kept'].get('grasp_cm_median', float('nan')):.1f} cm vs dropped "
+                     f"{e['dropped'].get('grasp_cm_median', float('nan')):.1f} cm; robot PSNR kept "
+                     f"{e['kept'].get('robot_psnr_mean', float('nan')):.1f} vs dropped "
+                     f"{e['dropped'].get('robot_psnr_mean', float('nan')):.1f} dB; Spearman score vs grasp error "
+                     f"{e['spearman_score_vs_grasp_cm']:.3f}")
     if "d" in r:
         d = r["d"]
         lines.append(f"(d) scoring {d['score_s_per_frame'] * 1000:.2f} ms/frame vs generating "
