@@ -5,8 +5,9 @@ model never saw (episode seeds from :data:`FIRST_SEED` on; the cube within +-10 
 at 96x96, 5 fps), writes a manifest beside them and hands it to the demo command, which runs
 expand -> render -> generate -> write. The model is the one committed in ``models/lift``:
 trained from scratch on this CPU by ``benchmarks/validity.py`` (its README says the command),
-a linear patch autoencoder and a 6-block anchored Cosmos transformer. Trained for 15 minutes it
-does not yet paint the scene (its README and ``docs/validity/report.md`` have the figures).
+a linear patch autoencoder and a 6-block anchored Cosmos transformer (transformer patch 2,
+9-frame windows, 35 minutes): it paints the scene and the robot where the render puts it, not
+yet the cube (its README and ``docs/validity/report.md`` have the figures).
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def manifest(model: Path | None, per_seed: int, table_height: float) -> dict:
         "render": {"renderer": "mujoco"},
         "backbone": {"name": "cosmos", "model": str(model) if model else None, "params": {"device": "cpu", "safety_checker": "none",
                                                                    "max_sequence_length": 64},
-                     "generation": {"window": 17, "steps": 20, "guidance": 1.0, "condition_frames": 1, "seed": 0}},
+                     "generation": {"window": 9, "steps": 20, "guidance": 1.0, "condition_frames": 1, "seed": 0}},
         "output": {"path": "output"},
         "execution": {"executor": "process", "workers": 2},
     }
