@@ -47,9 +47,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from validity import MAX_TEXT, PROMPT, camera, fit_length  # noqa: E402  (measured as validity.py does)
+
 BIN = Path(sys.executable).parent
-PROMPT = "lift the red cube"
-MAX_TEXT = 64
 
 
 def log(message: str) -> None:
@@ -77,14 +78,6 @@ def train(manifest: Path, logfile: Path) -> None:
     log(logfile.read_text().strip().splitlines()[-1])
 
 
-def camera(run: Path):
-    from anchordream.camera import CameraSpec
-
-    calib = yaml.safe_load((run / "seed" / "cameras" / "agentview.yaml").read_text())
-    return CameraSpec("agentview", calib["width"], calib["height"], np.array(calib["K"]),
-                      np.array(calib["T_base_camera"]))
-
-
 def renders(run: Path, out: Path, ids: list[str], trajectories: dict) -> dict[str, np.ndarray]:
     """Per trajectory, its render (T, H, W, 4: RGB and the robot mask as alpha): validity.py's
     cached one when there is one, else rendered here and cached the same way under ``out/renders``."""
@@ -110,13 +103,6 @@ def renders(run: Path, out: Path, ids: list[str], trajectories: dict) -> dict[st
     return drawn
 
 
-def fit(frames: np.ndarray, length: int) -> np.ndarray:
-    """``frames`` cut, or padded with the last, to ``length``."""
-    if len(frames) >= length:
-        return frames[:length]
-    return np.concatenate([frames, np.repeat(frames[-1:], length - len(frames), axis=0)])
-
-
 def roc_auc(positives: list[float], negatives: list[float]) -> float:
     """The probability that a positive scores above a negative (ties count half): the ROC AUC."""
     p, n = np.asarray(positives, float)[:, None], np.asarray(negatives, float)[None, :]
@@ -140,8 +126,8 @@ def pair_scores(score, videos: dict[str, np.ndarray], masks: dict[str, np.ndarra
     matched, shuffled = {}, {}
     for n, i in enumerate(ids):
         video = videos[i]
-        matched[i] = score(video, fit(masks[i], len(video)))
-        shuffled[i] = [score(video, fit(masks[ids[j]], len(video))) for j in others(n, len(ids), k)]
+        matched[i] = score(video, fit_length(masks[i], len(video)))
+        shuffled[i] = [score(video, fit_length(masks[ids[j]], len(video))) for j in others(n, len(ids), k)]
     return matched, shuffled
 
 
@@ -228,7 +214,7 @@ def main(argv=None) -> int:
     seconds_per_frame = (time.perf_counter() - started) / frames
     labels = {e["id"]: e["labels"] == 1 for e in truth}
     per_episode = [iou(predicted[i], labels[i]) for i in labels]
-    ceiling = [iou(fit(masks[i], len(labels[i])), labels[i]) for i in labels]
+    ceiling = [iou(fit_length(masks[i], len(labels[i])), labels[i]) for i in labels]
     results["a"] = {"episodes": len(truth), "frames": frames,
                     "iou_pooled": iou(np.concatenate(list(predicted.values())), np.concatenate(list(labels.values()))),
                     "iou_episode_mean": float(np.mean(per_episode)), "iou_episode_min": float(np.min(per_episode)),
@@ -253,7 +239,7 @@ def main(argv=None) -> int:
         g_matched, g_shuffled = pair_scores(score, generated, g_masks, args.shuffles)
         row = folder.parent / folder.name.replace("full", "shuffled")
         conditioned_elsewhere = {i: score(load_file(str(row / f"{i}.safetensors"))["frames"],
-                                          fit(g_masks[i], len(generated[i])))
+                                          fit_length(g_masks[i], len(generated[i])))
                                  for i in generated if (row / f"{i}.safetensors").is_file()}
         results["b_generated"] = {
             "videos": str(folder), "episodes": len(generated),
@@ -268,7 +254,7 @@ def main(argv=None) -> int:
         by_id = {e["id"]: e for e in truth}
         psnr = {}
         for i, video in generated.items():
-            p = framewise_psnr(video, fit(by_id[i]["frames"], len(video)), fit(g_masks[i], len(video)))
+            p = framewise_psnr(video, fit_length(by_id[i]["frames"], len(video)), fit_length(g_masks[i], len(video)))
             psnr[i] = float(np.nanmean(np.where(np.isinf(p), 99, p)))
         ids = sorted(psnr)
         results["c"] = {"spearman_score_vs_robot_psnr": spearman([g_matched[i] for i in ids], [psnr[i] for i in ids]),
@@ -299,14 +285,14 @@ def main(argv=None) -> int:
                                           condition_frames=g.condition_frames, seed=0)
             timed, count = 0.0, 0
             for i in ids[:args.time_episodes]:
-                render = fit(g_renders[i][..., :3], len(trajectories[i]))
+                render = fit_length(g_renders[i][..., :3], len(trajectories[i]))
                 started = time.perf_counter()
                 backbone.generate(render, PROMPT, trajectories[i], settings)
                 timed += time.perf_counter() - started
                 count += len(render)
             score_started = time.perf_counter()
             for i in ids[:args.time_episodes]:
-                score(generated[i], fit(g_masks[i], len(generated[i])))
+                score(generated[i], fit_length(g_masks[i], len(generated[i])))
             score_time = (time.perf_counter() - score_started) / sum(len(generated[i]) for i in ids[:args.time_episodes])
             results["d"] = {"generate_s_per_frame": timed / count, "score_s_per_frame": score_time,
                             "segmenter_s_per_frame_truth": seconds_per_frame,
