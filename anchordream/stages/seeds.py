@@ -71,6 +71,13 @@ def read_seeds_report(run) -> tuple[list[Trajectory], CleaningReport]:
     return kept, report
 
 
+def seed_episode_numbers(run, cleaning: CleaningReport) -> list[int]:
+    """The dataset's own episode number of each seed cleaning kept (the reader numbers from 0
+    in read order; ``seed.episodes`` picks which)."""
+    order = list(run.manifest.seed.episodes) if run.manifest.seed.episodes is not None else None
+    return [order[i] if order is not None else i for i in cleaning.kept]
+
+
 def read_seed_videos(run, cameras: list[str]) -> list[dict[str, np.ndarray]]:
     """Per seed (in :func:`read_seeds`' order), ``{camera: (T, H, W, 3) uint8}`` real frames."""
     m = run.manifest

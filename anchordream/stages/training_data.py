@@ -26,7 +26,7 @@ from ..errors import AnchorDreamError
 from ..generation import trajectory_features
 from ..plugins import get_manager
 from ..tiling import tile
-from .seeds import read_seeds_report, seed_reader
+from .seeds import read_seeds_report, seed_episode_numbers, seed_reader
 
 
 @dataclass
@@ -78,9 +78,7 @@ class TrainingPairs:
         m = run.manifest
         self.run = run
         seeds, cleaning = read_seeds_report(run)
-        # the dataset's own episode number of each kept seed (the reader numbers from 0 in read order)
-        order = list(m.seed.episodes) if m.seed.episodes is not None else None
-        self._episodes = [order[i] if order is not None else i for i in cleaning.kept]
+        self._episodes = seed_episode_numbers(run, cleaning)
         self._seeds = seeds
         self.reader = seed_reader(run)
         if not hasattr(self.reader, "read_videos"):

@@ -15,6 +15,12 @@ leaves the old dataset or the new one there. Anybody else's folder is never over
 The writer may start before the videos are all made: ``anchordream synthesize`` hands it each
 episode, in the trajectories' order, as soon as its video is (``wait_for``).
 
+A writer whose ``write`` takes ``seed_episodes`` gets :func:`seed_episodes`, the seed demos
+as episodes in the dataset's own space (their recorded videos, state and action as the seed
+reader read them), for it to write ahead of the synthetic ones (the lerobot writer's
+``rewrite_seeds``): a merged dataset then holds one action space even where the reader
+changed it from the recording's.
+
 Each episode's consistency score (``generated/index.json``, see :mod:`anchordream.consistency`)
 goes into its provenance. With ``consistency.min_score`` set, an episode scored below it is
 left out (:class:`~anchordream.consistency.filtering.Selection`); the provenance lists the
@@ -23,6 +29,7 @@ episodes left out, with their scores.
 
 from __future__ import annotations
 
+import functools
 import inspect
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
@@ -37,6 +44,7 @@ from ..plugins import get_manager
 from ..tiling import untile
 from ..trajectory import Trajectory
 from ..video import read_video
+from .seeds import read_seeds_report, seed_episode_numbers, seed_reader
 
 DATASET = "dataset"
 PROVENANCE = "anchordream_provenance.json"
@@ -61,6 +69,29 @@ def state_and_action(traj: Trajectory, robot) -> dict[str, Any]:
         action_feature, action_names = rec.action.feature, rec.action.names
     return {"state": state, "action": action, "state_feature": rec.state.feature,
             "action_feature": action_feature, "state_names": rec.state.names, "action_names": action_names}
+
+
+def seed_episodes(run) -> Iterator[dict[str, Any]]:
+    """The seed demos (those :func:`~.seeds.read_seeds` keeps), each as an episode like the
+    synthetic ones: its recorded camera videos (the run's cameras), its state and action in the
+    dataset's space (:func:`state_and_action`); read one at a time."""
+    m = run.manifest
+    seeds, cleaning = read_seeds_report(run)
+    reader = seed_reader(run)
+    if not hasattr(reader, "read_videos"):
+        raise AnchorDreamError(f"dataset_reader {m.seed.reader!r} cannot read videos; writing the seed "
+                               "episodes needs their recorded videos (the lerobot reader reads them)")
+    cameras = [c.name for c in run.cameras]
+    for traj, episode in zip(seeds, seed_episode_numbers(run, cleaning)):
+        (views,) = reader.read_videos(m.seed.path, [episode], cameras=cameras)
+        lengths = {len(v) for v in views.values()}
+        if lengths != {len(traj)}:
+            raise AnchorDreamError(f"seed episode {episode}: its videos have {sorted(lengths)} frames but its "
+                                   f"trajectory {len(traj)} steps (cleaning dropped frames?); set "
+                                   "seed.cleaning to keep every frame, or rewrite_seeds: false")
+        yield {"videos": views, "task": traj.task or m.seed.task or m.task or "",
+               "provenance": {"id": traj.id, "dataset_episode": int(episode)},
+               **state_and_action(traj, run.embodiment)}
 
 
 def robot_type(trajectories: list[Trajectory], robot) -> str:
@@ -114,7 +145,10 @@ def write(run, trajectories: list[Trajectory], provenance: dict[str, Any], repla
     writer = get_manager().create("dataset_writer", m.output.writer, **m.output.params)
     index = {} if index is None else index
     with atomic.staging_dir(target) as staging:
-        extra = {"seeds": m.seed.path} if "seeds" in inspect.signature(writer.write).parameters else {}
+        accepts = inspect.signature(writer.write).parameters
+        extra = {"seeds": m.seed.path} if "seeds" in accepts else {}
+        if "seed_episodes" in accepts:
+            extra["seed_episodes"] = functools.partial(seed_episodes, run)
         try:
             writer.write(staging, episodes(run, trajectories, wait_for, index, selection), fps.pop(),
                          robot_type=robot_type(trajectories, run.embodiment), **extra)

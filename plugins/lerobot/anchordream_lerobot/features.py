@@ -93,3 +93,8 @@ class WriterParams(BaseModel):
     include_seeds: bool = Field(False, description="copy the seed episodes (frames, videos and all) into "
                                                    "the dataset ahead of the synthetic ones; "
                                                    "meta/anchordream_episodes.json says which is which")
+    rewrite_seeds: bool = Field(False, description="with include_seeds: write each seed episode as the synthetic "
+                                                   "ones are (its recorded videos; state and action in the "
+                                                   "dataset's space, as the seed reader's params read them) "
+                                                   "instead of copying it as recorded; needed when the reader's "
+                                                   "actions / action_kind give another action space")

@@ -18,6 +18,15 @@ dataset's episodes, frames, videos and all, ahead of the synthetic ones (LeRobot
 type, and must match them. ``meta/anchordream_episodes.json`` says, per episode index,
 whether it is a seed or a synthetic episode and which seed episode it came from (each
 episode's ``provenance`` mapping).
+
+With ``rewrite_seeds`` as well, the seed episodes are not copied as recorded: ``write(...,
+seed_episodes=...)`` gives them as episodes like the synthetic ones (the pipeline's
+:func:`anchordream.stages.write.seed_episodes`: each seed's recorded videos, its state and
+action in the dataset's space, as the seed reader's parameters read them), and they are
+written first, frame by frame, in the same features. That is how a dataset whose action space
+differs from the recording's (the reader's ``actions: false``: the next state, absolute joint
+targets, where a robosuite recording holds OSC deltas) still holds its seeds, in one action
+space.
 """
 
 from __future__ import annotations
@@ -27,7 +36,7 @@ import io
 import itertools
 import os
 import shutil
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -102,9 +111,16 @@ def _seed_features(seeds: Path, ours: dict) -> tuple[dict, int, str | None]:
     for key, feature in theirs.items():
         shape = tuple(feature["shape"])
         if shape != tuple(ours[key]["shape"]):
+            fix = ("render at the seed's image size" if key.startswith("observation.images.") else
+                   "set output.params.rewrite_seeds: true (the seeds written in the synthetic episodes' space)")
             raise AnchorDreamError(f"include_seeds: {key!r} is {shape} in the seed dataset but "
-                                   f"{tuple(ours[key]['shape'])} in the synthetic episodes; render at the seed's "
-                                   "image size or set output.params.include_seeds: false")
+                                   f"{tuple(ours[key]['shape'])} in the synthetic episodes; {fix} "
+                                   "or set output.params.include_seeds: false")
+        if not key.startswith("observation.images.") and feature.get("names") != ours[key].get("names"):
+            raise AnchorDreamError(f"include_seeds: {key!r} names {feature.get('names')} in the seed dataset but "
+                                   f"{ours[key].get('names')} in the synthetic episodes (another space); set "
+                                   "output.params.rewrite_seeds: true (the seeds written in the synthetic "
+                                   "episodes' space) or include_seeds: false")
         if feature["dtype"] != ours[key]["dtype"]:
             raise AnchorDreamError(f"include_seeds: {key!r} is {feature['dtype']} in the seed dataset but "
                                    f"{ours[key]['dtype']} in the synthetic episodes; set "
@@ -112,27 +128,36 @@ def _seed_features(seeds: Path, ours: dict) -> tuple[dict, int, str | None]:
     return {k: {**v, "shape": tuple(v["shape"])} for k, v in theirs.items()}, int(meta.fps), meta.robot_type
 
 
-def _check(i: int, ep: Mapping[str, Any], features: dict) -> int:
+def _check(i: int, ep: Mapping[str, Any], features: dict, kind: str = "synthetic") -> int:
     for key in ("state", "action", "task"):
         if key not in ep:
-            raise AnchorDreamError(f"synthetic episode {i} has no {key!r}; an episode needs videos, "
+            raise AnchorDreamError(f"{kind} episode {i} has no {key!r}; an episode needs videos, "
                                    "state, action and task")
     n = len(ep["state"])
     if n == 0:
-        raise AnchorDreamError(f"synthetic episode {i} has no frames")
+        raise AnchorDreamError(f"{kind} episode {i} has no frames")
     sizes = {"action": len(ep["action"]), **{f"video {c}": len(v) for c, v in ep.get("videos", {}).items()}}
     bad = {k: v for k, v in sizes.items() if v != n}
     if bad:
-        raise AnchorDreamError(f"synthetic episode {i}: {n} states but {bad}; every stream needs one "
+        raise AnchorDreamError(f"{kind} episode {i}: {n} states but {bad}; every stream needs one "
                                "value per frame")
     if _keys(ep)[0] not in features or _keys(ep)[1] not in features:
-        raise AnchorDreamError(f"synthetic episode {i} names its state and action {_keys(ep)}, the first "
+        raise AnchorDreamError(f"{kind} episode {i} names its state and action {_keys(ep)}, the first "
                                "episode did otherwise; every episode needs the same features")
     cams = {f"observation.images.{c}" for c in ep.get("videos", {})}
     expected = {k for k in features if k.startswith("observation.images.")}
     if cams != expected:
-        raise AnchorDreamError(f"synthetic episode {i} has cameras {sorted(cams)}, the first episode "
+        raise AnchorDreamError(f"{kind} episode {i} has cameras {sorted(cams)}, the first episode "
                                f"had {sorted(expected)}; every episode needs the same cameras")
+    for key, values in ((_keys(ep)[0], ep["state"]), (_keys(ep)[1], ep["action"])):
+        if np.shape(values)[1:] != tuple(features[key]["shape"]):
+            raise AnchorDreamError(f"{kind} episode {i}: {key!r} has {np.shape(values)[1:]} values per frame, "
+                                   f"the dataset {tuple(features[key]['shape'])}; every episode needs the same")
+    for cam, frames in ep.get("videos", {}).items():
+        want = tuple(features[f"observation.images.{cam}"]["shape"])
+        if np.shape(frames)[1:] != want:
+            raise AnchorDreamError(f"{kind} episode {i}: camera {cam!r} frames are {np.shape(frames)[1:]}, the "
+                                   f"dataset's {want}; render the cameras at the seed videos' size")
     return n
 
 
@@ -145,7 +170,9 @@ class LeRobotWriter:
         self.params = WriterParams.model_construct(**params)
 
     def write(self, path: str | Path, episodes: Iterable[Mapping[str, Any]], fps: float,
-              robot_type: str | None = None, seeds: str | Path | None = None) -> Path:
+              robot_type: str | None = None, seeds: str | Path | None = None,
+              seed_episodes: Callable[[], Iterable[Mapping[str, Any]]] | None = None) -> Path:
+        """``seed_episodes()``: the seed episodes in the dataset's space (``rewrite_seeds``)."""
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         quiet_lerobot()
@@ -158,40 +185,38 @@ class LeRobotWriter:
         if self.params.include_seeds and seeds is None:
             raise AnchorDreamError("include_seeds: this write was given no seed dataset to copy; the "
                                    "pipeline passes seed.path (a LeRobot dataset)")
+        rewrite = self.params.include_seeds and self.params.rewrite_seeds
+        if rewrite and seed_episodes is None:
+            raise AnchorDreamError("rewrite_seeds: this write was given no seed episodes to write; the "
+                                   "pipeline gives them (anchordream synthesize)")
         episodes = iter(episodes)
         first = next(episodes, None)
         if first is None:
             raise AnchorDreamError("no synthetic episodes to write")
         robot_type = self.params.robot_type or robot_type
         features = _features(first, self.params.use_videos)
-        if self.params.include_seeds:
+        if self.params.include_seeds and not rewrite:
             features, seed_fps, robot_type = _seed_features(Path(seeds), features)
             if seed_fps != int(fps):
                 raise AnchorDreamError(f"include_seeds: the seed dataset runs at {seed_fps} fps, the synthetic "
                                        f"episodes at {fps}; leave time_rescale out or set include_seeds: false")
         tmp = atomic.unused_dir_name(path)   # LeRobotDataset.create makes the folder itself
-        synthetic = atomic.unused_dir_name(tmp) if self.params.include_seeds else tmp
+        synthetic = atomic.unused_dir_name(tmp) if self.params.include_seeds and not rewrite else tmp
         repo_id = self.params.repo_id or f"local/{path.name}"
         ds = LeRobotDataset.create(repo_id, fps=int(fps), features=features, root=synthetic,
                                    robot_type=robot_type, use_videos=self.params.use_videos,
                                    video_backend="pyav")
         sources = []
         try:
+            if rewrite:
+                for k, ep in enumerate(seed_episodes()):
+                    self._add(ds, ep, _check(k, ep, features, "seed"))
+                    sources.append({"source": "seed", "seed_episode": k, **dict(ep.get("provenance") or {})})
             for i, ep in enumerate(itertools.chain([first], episodes)):
-                n = _check(i, ep, features)
-                state_key, action_key = _keys(ep)
-                state = np.asarray(ep["state"], dtype=np.float32)
-                action = np.asarray(ep["action"], dtype=np.float32)
-                videos = {f"observation.images.{c}": np.asarray(v, dtype=np.uint8)
-                          for c, v in ep.get("videos", {}).items()}
-                for t in range(n):
-                    frame = {state_key: state[t], action_key: action[t], "task": str(ep["task"])}
-                    frame.update({k: v[t] for k, v in videos.items()})
-                    ds.add_frame(frame)
-                ds.save_episode()
+                self._add(ds, ep, _check(i, ep, features))
                 sources.append({"source": "synthetic", **dict(ep.get("provenance") or {})})
             ds.finalize()
-            if self.params.include_seeds:
+            if self.params.include_seeds and not rewrite:
                 seed_count = _aggregate(Path(seeds), synthetic, tmp, repo_id)
                 sources = [{"source": "seed", "seed_episode": k} for k in range(seed_count)] + sources
             atomic.write_json(tmp / "meta" / EPISODES,
@@ -204,6 +229,19 @@ class LeRobotWriter:
                 shutil.rmtree(synthetic, ignore_errors=True)
         atomic.replace_dir(tmp, path)
         return path
+
+    @staticmethod
+    def _add(ds, ep: Mapping[str, Any], n: int) -> None:
+        """One episode of ``n`` frames, added frame by frame and saved."""
+        state_key, action_key = _keys(ep)
+        state = np.asarray(ep["state"], dtype=np.float32)
+        action = np.asarray(ep["action"], dtype=np.float32)
+        videos = {f"observation.images.{c}": np.asarray(v, dtype=np.uint8) for c, v in ep.get("videos", {}).items()}
+        for t in range(n):
+            frame = {state_key: state[t], action_key: action[t], "task": str(ep["task"])}
+            frame.update({k: v[t] for k, v in videos.items()})
+            ds.add_frame(frame)
+        ds.save_episode()
 
 
 def _aggregate(seeds: Path, synthetic: Path, target: Path, repo_id: str) -> int:
@@ -224,5 +262,6 @@ def _aggregate(seeds: Path, synthetic: Path, target: Path, repo_id: str) -> int:
     except ValueError as exc:
         raise AnchorDreamError(f"include_seeds: LeRobot cannot merge the seed dataset {seeds} with the "
                                f"synthetic episodes ({str(exc).splitlines()[0][:300]}); set "
-                               "output.params.include_seeds: false") from None
+                               "output.params.rewrite_seeds: true (the seeds written in the synthetic "
+                               "episodes' space) or include_seeds: false") from None
     return count

@@ -36,15 +36,17 @@ SIZE = 32
 
 
 def record(root: Path, *, robot_type: str, fps: int, names: list[str], states: list[np.ndarray],
-           actions: list[np.ndarray], size: int = SIZE, task: str = "pick up the cube") -> Path:
-    """A dataset the way ``lerobot-record`` writes one: state, action, one camera video."""
+           actions: list[np.ndarray], size: int = SIZE, task: str = "pick up the cube",
+           action_names: list[str] | None = None) -> Path:
+    """A dataset the way ``lerobot-record`` writes one: state, action (named as the state
+    unless ``action_names``), one camera video."""
     from anchordream_lerobot.writer import quiet_lerobot
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     quiet_lerobot()
     features = {
         "observation.state": {"dtype": "float32", "shape": (len(names),), "names": names},
-        "action": {"dtype": "float32", "shape": (len(names),), "names": names},
+        "action": {"dtype": "float32", "shape": (len(action_names or names),), "names": action_names or names},
         "observation.images.front": {"dtype": "video", "shape": (size, size, 3),
                                      "names": ["height", "width", "channels"]},
     }
@@ -392,3 +394,77 @@ def _no_tracker() -> str:
 
     major, minor = (int(x) for x in version("lerobot").split(".")[:2])
     return "--trackio.enable=false" if (major, minor) >= (0, 7) else "--wandb.enable=false"
+
+
+def osc_like(tmp_path) -> tuple[Path, list[np.ndarray]]:
+    """An SO-101 recording whose actions are another space's (4 values a frame, as robosuite's
+    OSC deltas are 7 beside 8 state values)."""
+    states = so101_states(np.random.default_rng(3))
+    actions = [np.random.default_rng(4).uniform(-1, 1, (len(s), 4)) for s in states]
+    root = record(tmp_path / "seed", robot_type="so101_follower", fps=30, names=SO101_NAMES, states=states,
+                  actions=actions, action_names=["dx", "dy", "dz", "grip"])
+    return root, states
+
+
+def test_include_seeds_copying_another_action_space_is_refused_with_the_rewrite_named(tmp_path):
+    root, _ = osc_like(tmp_path)
+    r = SO101_RECORDING
+    reader = anchordream.dataset_reader("lerobot", joints=r["joints"], gripper=r["gripper"], max_opening=0.093,
+                                        actions=False)
+    episodes = identity_episodes(reader, root, reader.read(root))
+    with pytest.raises(AnchorDreamError, match="rewrite_seeds: true") as err:
+        anchordream.dataset_writer("lerobot", include_seeds=True).write(tmp_path / "out", episodes, 30, seeds=root)
+    assert "\n" not in str(err.value) and not (tmp_path / "out").exists()
+
+
+def test_rewritten_seeds_join_the_synthetic_episodes_in_their_action_space(tmp_path):
+    """The seeds' recorded actions are another space; read with actions: false, the pipeline
+    writes seeds and synthetic episodes alike with the next state as the action (absolute joint
+    targets), the seeds' own recorded frames as their videos."""
+    pytest.importorskip("anchordream_so101")
+    pytest.importorskip("anchordream_cosmos")
+    from anchordream_cosmos.tiny import build_tiny_model
+
+    from anchordream.cli import main
+
+    root, states = osc_like(tmp_path)
+    build_tiny_model(tmp_path / "model")
+    manifest = tmp_path / "manifest.yaml"
+    manifest.write_text(textwrap.dedent(f"""
+        version: 1
+        name: so101-rewrite-seeds
+        task: pick up the cube
+        seed: {{reader: lerobot, path: {root}, params: {{actions: false, cameras: {{front: observation.images.front}}}}}}
+        embodiment: {{name: so101}}
+        cameras:
+          - {{name: front, width: {SIZE}, height: {SIZE}, fovy: 60, position: [0.5, 0.3, 0.35], look_at: [0.15, 0.0, 0.1]}}
+        expand:
+          per_seed: 1
+          operators:
+            - name: segment
+        render: {{renderer: mujoco}}
+        backbone:
+          name: cosmos
+          model: {tmp_path / 'model'}
+          params: {{device: cpu, safety_checker: none}}
+          generation: {{steps: 1, guidance: 1.0, window: 17, seed: 0}}
+        execution: {{executor: serial}}
+        output: {{path: {tmp_path / 'out'}, params: {{include_seeds: true, rewrite_seeds: true}}}}
+        """).lstrip())
+    assert main(["synthesize", str(manifest)]) == 0
+    out = tmp_path / "out" / "dataset"
+    ds, episode, state, action = written_table(out)
+    assert ds.meta.total_episodes == 4 and ds.meta.features["action"]["names"] == SO101_NAMES
+    for e, source in enumerate([0, 1, 0, 1]):
+        np.testing.assert_allclose(state[episode == e], states[source], atol=1e-3)
+        np.testing.assert_allclose(action[episode == e], next_state(states[source]), atol=1e-3)
+    sources = json.loads((out / "meta" / "anchordream_episodes.json").read_text())
+    assert [s["source"] for s in sources] == ["seed", "seed", "synthetic", "synthetic"]
+    assert [s["dataset_episode"] for s in sources[:2]] == [0, 1]
+    recorded = anchordream.dataset_reader("lerobot", joints=SO101_RECORDING["joints"],
+                                          gripper=SO101_RECORDING["gripper"], actions=False).read_videos(root)
+    ours = anchordream.dataset_reader("lerobot", joints=SO101_RECORDING["joints"],
+                                      gripper=SO101_RECORDING["gripper"]).read_videos(out, [0, 1])
+    for seed, written in zip(recorded, ours):   # the seeds' own frames, through one more encode
+        diff = np.abs(seed["front"].astype(int) - written["front"].astype(int)).mean()
+        assert diff < 6, diff
