@@ -1,0 +1,398 @@
+"""Does synthetic data help a policy? Seeds against seeds plus synthetic, trained with LeRobot, rolled out in robosuite.
+
+    .venv/bin/python benchmarks/policy.py [--out policy-run] [--seeds 10] [--per-seed 10]
+        [--more-seeds 100] [--steps 4000] [--batch 8] [--episodes 50] [--rows seeds truth synthetic more_seeds]
+        [--reduced]
+
+On robosuite Lift (the cube within +-10 cm, agentview at 96x96, 5 fps: what the Lift video
+model was trained on), every stage through the project's own commands, each kept once done
+so that an interrupted run goes on where it stopped (a training from its last checkpoint, a
+finished row's rollouts kept):
+
+1. **record**: ``--seeds + --more-seeds`` scripted demos (episode seeds 0, 1, ...); the
+   first ``--seeds`` are the seed demos, all of them the ``more_seeds`` row;
+2. **expand**: ``--per-seed`` new trajectories per seed demo (the Lift demo's manifest: the
+   cube moved by up to +-10 cm), ``anchordream expand``;
+3. **truth**: each expanded trajectory replayed in Lift (``anchordream-robosuite-replay``):
+   its simulator video, MimicGen's oracle;
+4. **synthesize**: ``anchordream synthesize`` on the same manifest (the expansion is up to
+   date, so the same trajectories): each rendered and painted by the Lift video model (the
+   demo's, ``--model``), written with the seed episodes (``include_seeds``, ``rewrite_seeds``);
+5. **datasets**, one per row, all in one action space: absolute joint targets (the next
+   frame's 7 joints and gripper opening). The seed reader reads the recording with
+   ``actions: false``, so the pipeline writes the next state as the action for seed and
+   synthetic episodes alike (robosuite's recorded OSC deltas are never used); the replay writes
+   the trajectory's next frame, the same space. Rows: ``seeds`` (the seed episodes,
+   the write stage's :func:`~anchordream.stages.write.seed_episodes` through the lerobot
+   writer), ``truth`` (those + the truth episodes, LeRobot's ``aggregate_datasets``),
+   ``synthetic`` (the synthesize stage's dataset), ``more_seeds`` (every recorded demo, as
+   ``seeds``);
+6. **train**: ``lerobot-train --policy.type=act`` with the same steps, hyperparameters and
+   seed for every row (:data:`POLICY`), checkpoints resumable;
+7. **rollouts**: each row's policy drives the Panda in Lift under robosuite's joint position
+   controller (:func:`anchordream_robosuite.policy.rollout`) from ``--episodes`` held-out
+   initial states (episode seeds from :data:`EVAL_SEED`), success as the task's own check.
+
+It writes ``report.md`` (the table with Wilson 95% intervals, training steps and wall time,
+rollout counts, the goals met or missed) and ``results.json`` under ``--out``, and a few
+rollout videos per row under ``policies/<row>/rollouts/``. ``--reduced`` is the plumbing
+check the test suite runs (one seed, a tiny random video model, two training steps, one short
+rollout); its numbers mean nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import yaml  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from validity import BIN, MAX_TEXT, log, run, table_height, write_manifest  # noqa: E402
+
+TASK = "Lift"
+ROWS = ("seeds", "truth", "synthetic", "more_seeds")
+#: episode seeds of the held-out initial states (the recordings use 0, 1, ...; the Lift demo 1000 on)
+EVAL_SEED = 100_000
+#: the policy every row trains: ACT (Zhao et al. 2023) with a ResNet-18 trained from scratch (no
+#: download here), narrowed to fit a 2-core CPU: 0.3 s a step of 8 at 96x96 (the default 512-wide
+#: model and 100-step chunks measured 1.5 s); chunks of 10 actions (2 s at 5 fps), 5 executed
+POLICY = ["--policy.type=act", "--policy.device=cpu", "--policy.push_to_hub=false",
+          "--policy.pretrained_backbone_weights=null", "--policy.dim_model=256", "--policy.n_heads=4",
+          "--policy.dim_feedforward=1024", "--policy.n_encoder_layers=2", "--policy.n_decoder_layers=1",
+          "--policy.chunk_size=10", "--policy.n_action_steps=5", "--seed=0", "--num_workers=0"]
+
+
+def labels(c: dict) -> dict[str, str]:
+    n, extra = c["seeds"], c["seeds"] * c["per_seed"]
+    return {"seeds": f"{n} recorded seeds",
+            "truth": f"{n} seeds + {extra} expanded, simulator truth video (MimicGen's oracle)",
+            "synthetic": f"{n} seeds + {extra} expanded, AnchorDream video",
+            "more_seeds": f"{n + c['more_seeds']} recorded seeds (more real demos)"}
+
+
+def config(args) -> dict:
+    if args.reduced:
+        return {"seeds": 1, "per_seed": 1, "more_seeds": 1, "size": 64, "every": 4, "steps": 2, "batch": 2,
+                "save_every": 1, "episodes": 1, "videos": 1, "max_seconds": 2.0, "model": None,
+                "denoise": 1, "placement_range": 0.1}
+    return {"seeds": args.seeds, "per_seed": args.per_seed, "more_seeds": args.more_seeds, "size": 96, "every": 4,
+            "steps": args.steps, "batch": args.batch, "save_every": max(args.steps // 4, 1),
+            "episodes": args.episodes, "videos": args.videos, "max_seconds": 20.0,
+            "model": str(args.model) if args.model else "demo", "denoise": 20, "placement_range": 0.1}
+
+
+# -- the pipeline's side -------------------------------------------------------------------
+def video_model(out: Path, c: dict) -> Path:
+    """The Lift demo's committed model, or (reduced) a tiny random one."""
+    if c["model"] == "demo":
+        from anchordream_robosuite.demo import model_folder
+
+        return model_folder()
+    if c["model"] is not None:
+        return Path(c["model"])
+    folder = out / "tiny-model"
+    if not (folder / "model_index.json").is_file():
+        from anchordream_cosmos.tiny import build_tiny_model
+
+        build_tiny_model(folder)
+    return folder
+
+
+def manifest(out: Path, c: dict, *, episodes: list[int] | None) -> dict:
+    """The Lift demo's manifest on this run's folders: the seed read without its actions (the
+    next state is the action: joint targets), the seeds written with the synthetic episodes."""
+    from anchordream_robosuite.demo import manifest as demo_manifest
+
+    m = demo_manifest(video_model(out, c), c["per_seed"], table_height())
+    m["name"] = "policy-lift"
+    m["seed"]["path"] = str(out / "seed" / "lerobot")
+    m["seed"]["params"]["actions"] = False
+    if episodes is not None:
+        m["seed"]["episodes"] = episodes
+    m["cameras"][0]["calibration"] = str(out / "seed" / "cameras" / "agentview.yaml")
+    m["backbone"]["params"]["max_sequence_length"] = MAX_TEXT
+    m["backbone"]["generation"]["steps"] = c["denoise"]
+    m["output"] = {"path": str(out / "synthesis"), "params": {"include_seeds": True, "rewrite_seeds": True}}
+    return m
+
+
+def record_seeds(out: Path, c: dict) -> dict:
+    summary = out / "seed" / "record.json"
+    total = c["seeds"] + c["more_seeds"]
+    if not (summary.is_file() and json.loads(summary.read_text())["recorded"] == total):
+        run([BIN / "anchordream-robosuite-record", TASK, out / "seed", "--episodes", total, "--cameras", "agentview",
+             "--width", c["size"], "--height", c["size"], "--placement-range", c["placement_range"],
+             "--every", c["every"]], out / "record.log")
+    return json.loads(summary.read_text())
+
+
+def synthesis_manifest(out: Path, c: dict) -> Path:
+    return write_manifest(out / "manifests" / "synthesize.yaml", manifest(out, c, episodes=list(range(c["seeds"]))))
+
+
+def expand(out: Path, c: dict) -> dict:
+    report = out / "synthesis" / "expand" / "report.json"
+    if not report.is_file():
+        run([BIN / "anchordream", "expand", synthesis_manifest(out, c)], out / "expand.log")
+    return json.loads(report.read_text())
+
+
+def replay_truth(out: Path, c: dict) -> dict:
+    truth = out / "truth"
+    if not (truth / "index.json").is_file():
+        run([BIN / "anchordream-robosuite-replay", TASK, out / "seed", out / "synthesis", truth, "--cameras",
+             "agentview", "--width", c["size"], "--height", c["size"]], out / "truth.log")
+    return json.loads((truth / "index.json").read_text())
+
+
+def synthesize(out: Path, c: dict) -> Path:
+    dataset = out / "synthesis" / "dataset"
+    if not (dataset / "meta" / "info.json").is_file():
+        run([BIN / "anchordream", "synthesize", synthesis_manifest(out, c)], out / "synthesize.log")
+    return dataset
+
+
+# -- the rows' datasets --------------------------------------------------------------------
+def seed_dataset(out: Path, c: dict, target: Path, episodes: list[int] | None) -> Path:
+    """The seed demos ``episodes`` (None: all) as the pipeline writes seed episodes (joint targets)."""
+    if (target / "meta" / "info.json").is_file():
+        return target
+    from anchordream_lerobot.writer import quiet_lerobot
+
+    from anchordream.config import load_manifest
+    from anchordream.plugins import get_manager
+    from anchordream.stages import RunContext
+    from anchordream.stages.write import seed_episodes
+
+    path = write_manifest(out / "manifests" / f"{target.name}.yaml", manifest(out, c, episodes=episodes))
+    ctx = RunContext.from_manifest(load_manifest(path))
+    quiet_lerobot()
+    writer = get_manager().create("dataset_writer", "lerobot")
+    log(f"writing {target.name}: seed episodes {'all' if episodes is None else len(episodes)}")
+    writer.write(target, seed_episodes(ctx), 20 // c["every"], robot_type="panda")
+    return target
+
+
+def truth_dataset(out: Path, seeds: Path, target: Path) -> Path:
+    """The seed episodes, then the truth replays, merged by LeRobot's ``aggregate_datasets``."""
+    if (target / "meta" / "info.json").is_file():
+        return target
+    from lerobot.datasets.aggregate import aggregate_datasets
+
+    tmp = target.with_name(target.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    log(f"writing {target.name}: {seeds.name} + the truth replays")
+    with contextlib.redirect_stderr(io.StringIO()):   # its progress bars
+        aggregate_datasets([f"local/{seeds.name}", "local/truth"], f"local/{target.name}",
+                           roots=[seeds, out / "truth" / "lerobot"], aggr_root=tmp)
+    tmp.rename(target)
+    return target
+
+
+def datasets(out: Path, c: dict, rows: list[str]) -> dict[str, Path]:
+    folder = out / "datasets"
+    folder.mkdir(exist_ok=True)
+    made = {}
+    if {"seeds", "truth"} & set(rows):
+        made["seeds"] = seed_dataset(out, c, folder / "seeds", list(range(c["seeds"])))
+    if "truth" in rows:
+        made["truth"] = truth_dataset(out, made["seeds"], folder / "truth")
+    if "synthetic" in rows:
+        made["synthetic"] = synthesize(out, c)
+    if "more_seeds" in rows:
+        made["more_seeds"] = seed_dataset(out, c, folder / "more_seeds", None)
+    check_one_space(made)
+    return {row: made[row] for row in rows}
+
+
+def check_one_space(made: dict[str, Path]) -> None:
+    """Every row's dataset has the same features (names, shapes) and fps: one action space."""
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+
+    def signature(path: Path):
+        meta = LeRobotDatasetMetadata(f"local/{path.name}", root=path)
+        return meta.fps, {k: (tuple(f["shape"]), tuple(f.get("names") or ())) for k, f in meta.features.items()
+                          if k in ("observation.state", "action") or k.startswith("observation.images.")}
+
+    signatures = {row: signature(path) for row, path in made.items()}
+    first = next(iter(signatures.values()))
+    odd = [row for row, s in signatures.items() if s != first]
+    if odd:
+        raise SystemExit(f"the rows' datasets differ in features or fps: {signatures}")
+
+
+def episode_counts(path: Path) -> dict[str, int]:
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+
+    meta = LeRobotDatasetMetadata(f"local/{path.name}", root=path)
+    return {"episodes": int(meta.total_episodes), "frames": int(meta.total_frames)}
+
+
+# -- training and rollouts -----------------------------------------------------------------
+def _no_tracker() -> str:
+    from importlib.metadata import version
+
+    major, minor = (int(x) for x in version("lerobot").split(".")[:2])
+    return "--trackio.enable=false" if (major, minor) >= (0, 7) else "--wandb.enable=false"
+
+
+def train(out: Path, c: dict, row: str, dataset: Path) -> dict:
+    """``lerobot-train`` on ``dataset`` to ``c['steps']``, from its last checkpoint when there is one."""
+    folder = out / "policies" / row
+    folder.mkdir(parents=True, exist_ok=True)
+    output = folder / "train"
+    final = output / "checkpoints" / f"{c['steps']:06d}" / "pretrained_model"
+    timing = folder / "train_time.json"
+    seconds = json.loads(timing.read_text())["seconds"] if timing.is_file() else 0.0
+    if not final.is_dir():
+        last = output / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+        if last.is_file():
+            cmd = [BIN / "lerobot-train", f"--config_path={last}", "--resume=true"]
+        else:
+            shutil.rmtree(output, ignore_errors=True)   # a start that saved no checkpoint
+            cmd = [BIN / "lerobot-train", f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
+                   *POLICY, f"--steps={c['steps']}", f"--batch_size={c['batch']}", f"--save_freq={c['save_every']}",
+                   f"--log_freq={max(c['steps'] // 20, 1)}", _no_tracker(), f"--output_dir={output}"]
+        started = time.perf_counter()
+        run(cmd, folder / "train.log")
+        seconds += time.perf_counter() - started
+        timing.write_text(json.dumps({"seconds": seconds}))
+        log(f"{row}: trained to {c['steps']} steps ({seconds:.0f} s in all)")
+    return {"checkpoint": str(final), "steps": c["steps"], "seconds": seconds}
+
+
+def rollouts(out: Path, c: dict, row: str, checkpoint: str) -> dict:
+    folder = out / "policies" / row
+    done = folder / "rollouts.json"
+    if done.is_file():
+        return json.loads(done.read_text())
+    from anchordream_robosuite.policy import rollout
+
+    started = time.perf_counter()
+    result = rollout(checkpoint, TASK, seeds=list(range(EVAL_SEED, EVAL_SEED + c["episodes"])),
+                     placement_range=c["placement_range"], videos=c["videos"], out=folder / "rollouts",
+                     max_seconds=c["max_seconds"], log=lambda line: log(f"{row}: {line}"))
+    summary = {"successes": [bool(s) for s in result.successes], "seeds": list(result.seeds),
+               "videos": [str(p) for p in result.videos], "seconds": time.perf_counter() - started}
+    done.write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+# -- the table -----------------------------------------------------------------------------
+def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson's 95% score interval of a success rate (Wilson 1927)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def goals(table: dict) -> list[tuple[str, bool | None, str]]:
+    out = []
+    if {"seeds", "truth"} <= set(table):
+        s, t = table["seeds"], table["truth"]
+        out.append(("truth row above the seeds row, 95% intervals apart", t["low"] > s["high"],
+                    f"{t['rate']:.0%} [{t['low']:.0%}, {t['high']:.0%}] vs {s['rate']:.0%} [{s['low']:.0%}, {s['high']:.0%}]"))
+        if "synthetic" in table:
+            gap = t["rate"] - s["rate"]
+            recovered = (table["synthetic"]["rate"] - s["rate"]) / gap if gap > 0 else float("nan")
+            out.append(("synthetic row recovers half or more of the seeds-to-truth gap",
+                        bool(gap > 0 and recovered >= 0.5),
+                        f"{recovered:.0%} of {gap:+.0%}" if gap > 0 else f"no gap to recover ({gap:+.0%})"))
+    return out
+
+
+def report(out: Path, c: dict, rows: dict, timings: dict) -> str:
+    names = labels(c)
+    lines = [f"# Does synthetic data help a policy? robosuite {TASK}", "",
+             f"ACT (`{' '.join(POLICY)}`), {c['steps']} steps of batch {c['batch']} on every row; "
+             f"{c['episodes']} rollouts per row from held-out initial states (episode seeds {EVAL_SEED}.., the cube "
+             f"within +-{c['placement_range'] * 100:.0f} cm), at most {c['max_seconds']:.0f} s each; success: "
+             f"the task's own check.", "",
+             "| row | episodes (frames) | success | Wilson 95% | training steps | training wall | rollouts |",
+             "|---|---|---|---|---|---|---|"]
+    for row, r in rows.items():
+        lines.append(f"| {names[row]} | {r['episodes']} ({r['frames']}) | {r['success']}/{r['n']} = {r['rate']:.0%} | "
+                     f"[{r['low']:.0%}, {r['high']:.0%}] | {r['steps']} | {r['train_seconds'] / 60:.1f} min | "
+                     f"{r['n']} ({r['rollout_seconds'] / 60:.1f} min) |")
+    lines += ["", "## Goals", ""]
+    for text, met, detail in goals(rows):
+        lines.append(f"- {'MET' if met else 'MISSED'}: {text} ({detail})")
+    lines += ["", "Rollout videos: " + ", ".join(f"[{row}]({Path(v).relative_to(out)})" for row, r in rows.items()
+                                                  for v in r["videos"]), "",
+              "Stage times this sitting (s): " + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()), ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("policy-run"))
+    parser.add_argument("--seeds", type=int, default=10, help="seed demos of rows seeds, truth and synthetic")
+    parser.add_argument("--per-seed", type=int, default=10, help="expanded trajectories per seed demo")
+    parser.add_argument("--more-seeds", type=int, default=100, help="further recorded demos of the more_seeds row")
+    parser.add_argument("--steps", type=int, default=4000, help="training steps of every row")
+    parser.add_argument("--batch", type=int, default=8)
+    parser.add_argument("--episodes", type=int, default=50, help="rollouts per row")
+    parser.add_argument("--videos", type=int, default=3, help="rollout videos kept per row")
+    parser.add_argument("--model", type=Path, default=None, help="the video model (default: the Lift demo's)")
+    parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=ROWS)
+    parser.add_argument("--train-only", action="store_true", help="stop after training (rollouts another time)")
+    parser.add_argument("--reduced", action="store_true", help="the test suite's plumbing check (numbers mean nothing)")
+    args = parser.parse_args(argv)
+    c = config(args)
+    out = args.out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+
+    def timed(name, fn, *a):
+        started = time.perf_counter()
+        value = fn(*a)
+        timings[name] = time.perf_counter() - started
+        return value
+
+    rows = list(args.rows)
+    timed("record", record_seeds, out, c)
+    if {"truth", "synthetic"} & set(rows):
+        expansion = timed("expand", expand, out, c)
+        log(f"expansion: {expansion.get('accepted', expansion)} accepted")
+    if "truth" in rows:
+        truth = timed("truth", replay_truth, out, c)
+        replayed = truth["episodes"]
+        log(f"truth: {sum(e['success'] for e in replayed)}/{len(replayed)} replays succeed")
+    made = timed("datasets", datasets, out, c, rows)
+    trained = {row: timed(f"train {row}", train, out, c, row, made[row]) for row in rows}
+    if args.train_only:
+        return 0
+    done = {row: timed(f"rollouts {row}", rollouts, out, c, row, trained[row]["checkpoint"]) for row in rows}
+    table = {}
+    for row in rows:
+        wins, n = sum(done[row]["successes"]), len(done[row]["successes"])
+        low, high = wilson(wins, n)
+        table[row] = {**episode_counts(made[row]), "success": wins, "n": n, "rate": wins / n if n else 0.0,
+                      "low": low, "high": high, "steps": trained[row]["steps"],
+                      "train_seconds": trained[row]["seconds"], "rollout_seconds": done[row]["seconds"],
+                      "videos": done[row]["videos"], "dataset": str(made[row])}
+    (out / "results.json").write_text(json.dumps({"config": c, "policy": POLICY, "rows": table,
+                                                  "goals": goals(table)}, indent=1))
+    text = report(out, c, table, timings)
+    (out / "report.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
