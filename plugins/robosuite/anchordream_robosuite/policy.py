@@ -27,14 +27,11 @@ recorder's OSC deltas):
   target opening is below ``gripper_threshold`` and opens (-1) otherwise. The threshold's
   default is the middle of the action's gripper element between its min and max in the
   checkpoint's dataset statistics (the normalizer's state, ``policy_*processor_step_*.safetensors``).
-- Initial state: as :func:`.record.run_episode` starts a demo: ``np.random.seed(seed)``,
-  ``env.reset()``, then the gripper opened over :data:`.record.OPEN_STEPS` control steps holding
-  the joints. robosuite 1.5 draws the scene (the cube's size and place, the arm's initial noise)
-  from its env's own generator and its placement sampler's, not numpy's global one, so
-  :func:`seed_scene` seeds those too: a seed gives one scene, every time. (The recorder seeds
-  numpy's only, so its seeds do not name its demos' scenes; a demo's scene is its recorded
-  ``states[0]``, which :func:`run_episode` can restore.) Pass seeds the recorder did not use
-  (10000, 10001, ...). Per episode also ``torch.manual_seed(seed)`` and ``policy.reset()``, so
+- Initial state: as :func:`.record.run_episode` starts a demo: the scene of the episode's seed
+  (:func:`.scene.seed_scene`, robosuite's own generators seeded), ``env.reset()``, then the
+  gripper opened over :data:`.record.OPEN_STEPS` control steps holding the joints; a seed gives
+  one scene, every time. Pass seeds the recorder did not use (10000, 10001, ...); a recorded
+  demo's scene is also its ``states[0]``, which :func:`run_episode` can restore. Per episode also ``torch.manual_seed(seed)`` and ``policy.reset()``, so
   a rollout repeats.
 - Success: the task's own check (``env._check_success()``) at any control step, as
   :mod:`.evaluate` counts it. An episode stops :data:`SUCCESS_HOLD_S` after its success (the last
@@ -64,7 +61,7 @@ import numpy as np
 from anchordream.errors import AnchorDreamError
 
 from .record import OPEN_STEPS
-from .scene import CONTROL_FREQ, make_env, observe, robot_state, task_spec
+from .scene import CONTROL_FREQ, make_env, observe, robot_state, seed_scene, task_spec
 
 DEFAULT_FPS = 5
 DEFAULT_MAX_SECONDS = 20.0
@@ -140,20 +137,6 @@ def _observe(env, drawn: Sequence[str]) -> dict:
 
 def _joints(env) -> np.ndarray:
     return env.sim.data.qpos[env.robots[0]._ref_joint_pos_indexes].copy()
-
-
-def seed_scene(env, seed: int) -> None:
-    """Make ``env``'s next reset draw the scene of ``seed``: numpy's global seed (what the recorder
-    sets) and, in place, the generators robosuite 1.5 really draws from: the env's ``rng`` (the
-    cube's size, the arm's initial noise, the task's own placement sampler) and a placement
-    sampler's own (:func:`.scene.placement_sampler` makes one with a fresh, unseeded generator)."""
-    np.random.seed(seed)
-    sources = [getattr(env, "rng", None), getattr(getattr(env, "placement_initializer", None), "rng", None)]
-    seen: list = []
-    for i, rng in enumerate(sources):
-        if isinstance(rng, np.random.Generator) and not any(rng is r for r in seen):
-            rng.bit_generator.state = np.random.default_rng([seed, i]).bit_generator.state
-            seen.append(rng)
 
 
 def start_episode(env, seed: int, state: np.ndarray | None = None) -> None:

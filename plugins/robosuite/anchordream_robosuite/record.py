@@ -38,7 +38,7 @@ import numpy as np
 
 from anchordream.errors import AnchorDreamError
 
-from .scene import CONTROL_FREQ, make_env, robot_state, task_spec
+from .scene import CONTROL_FREQ, make_env, robot_state, seed_scene, task_spec
 
 DEFAULT_CAMERAS = ("agentview", "robot0_eye_in_hand")
 MAX_STEPS = 500
@@ -47,11 +47,12 @@ OPEN_STEPS = 12
 
 
 def run_episode(env, task: str, seed: int, cameras=()) -> dict:
-    """One scripted episode from ``env.reset()`` with numpy's global seed ``seed`` (robosuite's
-    object placement draws from it). Returns its arrays and whether it succeeded."""
+    """One scripted episode from ``env.reset()`` in the scene of ``seed`` (:func:`.scene.seed_scene`:
+    robosuite's own generators seeded, so a seed names one scene). Returns its arrays and whether
+    it succeeded."""
     from .scripted import ScriptedPolicy
 
-    np.random.seed(seed)
+    seed_scene(env, seed)
     env.reset()
     # robosuite resets the fingers half open; open them first, unrecorded, so that the demo's
     # only gripper events are its grasps and releases (the segment operator's key states)

@@ -140,6 +140,20 @@ def make_env(task: str, *, cameras: list[str] = (), width: int = 128, height: in
     return suite.make(spec.env_name, **kwargs)
 
 
+def seed_scene(env, seed: int) -> None:
+    """Make ``env``'s next reset draw the scene of ``seed``: numpy's global seed and, in place,
+    the generators robosuite 1.5 really draws from: the env's ``rng`` (the cube's size, the
+    arm's initial noise, the task's own placement sampler) and a placement sampler's own
+    (:func:`placement_sampler` makes one with a fresh, unseeded generator)."""
+    np.random.seed(seed)
+    sources = [getattr(env, "rng", None), getattr(getattr(env, "placement_initializer", None), "rng", None)]
+    seen: list = []
+    for i, rng in enumerate(sources):
+        if isinstance(rng, np.random.Generator) and not any(rng is r for r in seen):
+            rng.bit_generator.state = np.random.default_rng([seed, i]).bit_generator.state
+            seen.append(rng)
+
+
 def observe(env) -> dict:
     """The env's observations of its current state, drawn afresh (each in the env's own GL
     context: :mod:`anchordream_robosuite.gl_context`)."""

@@ -20,8 +20,8 @@ EVERY = 4
 
 def demo_frames(out):
     """demo_0's 5 fps frames (joints, opening) as the 8-d states, its recorded seed and its first
-    MuJoCo state (the recorder seeds numpy's global RNG only, which robosuite 1.5 does not place
-    its objects with: the seed alone does not give the demo's scene back)."""
+    MuJoCo state (restored over the seed's scene: the arm's joints after the recorder's OSC
+    opening steps differ a hair from the joint controller's)."""
     import h5py
 
     attempts = json.loads((out / "record.json").read_text())["attempts"]
@@ -49,6 +49,25 @@ def test_a_seed_gives_one_scene(lift):
             assert np.array_equal(scenes[0], scenes[1]) and not np.allclose(scenes[0], scenes[2])
         finally:
             env.close()
+
+
+def test_a_recorded_seed_names_its_demos_scene(lift):
+    """The recorder seeds robosuite's own generators (scene.seed_scene): a demo's recorded seed
+    places the cube where the demo had it, in any env of the task."""
+    import h5py
+    from anchordream_robosuite.policy import make_rollout_env, start_episode
+
+    out, _ = lift
+    _, seed, _ = demo_frames(out)
+    with h5py.File(out / "Lift.hdf5", "r") as f:
+        recorded = np.asarray(f["data/demo_0/obs/cube_pos"][0])
+    env = make_rollout_env("Lift", [], 64, 64)
+    try:
+        start_episode(env, seed)
+        np.testing.assert_allclose(env.sim.data.body_xpos[env.sim.model.body_name2id("cube_main")], recorded,
+                                   atol=1e-4)
+    finally:
+        env.close()
 
 
 def test_a_demos_own_joint_targets_succeed_and_holding_still_fails(lift):
