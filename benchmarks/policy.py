@@ -89,7 +89,7 @@ def config(args) -> dict:
                 "denoise": 1, "placement_range": 0.1}
     return {"seeds": args.seeds, "per_seed": args.per_seed, "more_seeds": args.more_seeds, "size": 96, "every": 4,
             "steps": args.steps, "batch": args.batch, "save_every": max(args.steps // 4, 1),
-            "episodes": args.episodes, "videos": args.videos, "max_seconds": 20.0,
+            "episodes": args.episodes, "videos": args.videos, "max_seconds": 15.0,
             "model": str(args.model) if args.model else "demo", "denoise": 20, "placement_range": 0.1}
 
 

@@ -1,0 +1,93 @@
+"""benchmarks/policy.py end to end in its reduced configuration: the plumbing, not the figures.
+
+One seed demo, one expansion, a tiny random video model, two training steps per row and one
+two-second rollout, so its success rates mean nothing; what it checks is that every row's
+dataset comes out of the project's own stages in one action space (the next frame's joints and
+gripper, never robosuite's recorded OSC deltas), that each row's policy is trained by
+lerobot-train and rolled out in robosuite, that the table is written, and that a second run
+keeps what the first finished instead of doing it again.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("anchordream_cosmos", reason="the cosmos plugin is not installed")
+pytest.importorskip("lerobot", reason="LeRobot is not installed")
+# its own unit of work: it records its own seeds, so it need not wait for robosuite's group
+pytestmark = pytest.mark.xdist_group("policy")
+
+SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "policy.py"
+ROWS = ("seeds", "truth", "synthetic", "more_seeds")
+
+
+def _run(out: Path) -> subprocess.CompletedProcess:
+    if not Path(sys.executable).with_name("lerobot-train").is_file():
+        pytest.skip("lerobot-train is not installed")
+    return subprocess.run([sys.executable, str(SCRIPT), "--reduced", "--out", str(out)], capture_output=True,
+                          text=True, timeout=900, env={**os.environ, "ANCHORDREAM_PROGRESS": "0"})
+
+
+def _table(root: Path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = LeRobotDataset(f"local/{root.name}", root=root, video_backend="pyav")
+    t = ds.hf_dataset.with_format("numpy")
+    return ds, np.asarray(t["episode_index"]), np.asarray(t["observation.state"]), np.asarray(t["action"])
+
+
+def test_the_reduced_policy_benchmark_trains_and_rolls_out_every_row_in_one_action_space(tmp_path):
+    out = tmp_path / "policy"
+    done = _run(out)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    results = json.loads((out / "results.json").read_text())
+    rows = results["rows"]
+    assert list(rows) == list(ROWS)
+    assert {r: rows[r]["episodes"] for r in ROWS} == {"seeds": 1, "truth": 2, "synthetic": 2, "more_seeds": 2}
+    for row in ROWS:
+        r = rows[row]
+        assert r["n"] == 1 and r["success"] in (0, 1) and r["steps"] == 2 and 0 <= r["low"] <= r["high"] <= 1
+        assert len(r["videos"]) == 1 and Path(r["videos"][0]).is_file()
+        assert (out / "policies" / row / "train" / "checkpoints" / "000002" / "pretrained_model").is_dir()
+    # one action space: the seed episodes' action is their own next state in every row, as
+    # the synthetic episodes' is; the truth's is the trajectory's next frame (what the replay
+    # steered to), within the joint controller's tracking of the state it reached
+    names = None
+    for row in ROWS:
+        ds, episode, state, action = _table(Path(rows[row]["dataset"]))
+        assert ds.fps == 5 and tuple(ds.meta.features["action"]["shape"]) == (8,)
+        names = names or ds.meta.features["action"]["names"]
+        assert ds.meta.features["action"]["names"] == names == ds.meta.features["observation.state"]["names"]
+        for e in np.unique(episode):
+            s, a = state[episode == e], action[episode == e]
+            tolerance = 0.1 if row == "truth" and e >= 1 else 1e-5
+            assert np.abs(a[:-1] - s[1:]).max() < tolerance, (row, e)
+    sources = json.loads((Path(rows["synthetic"]["dataset"]) / "meta" / "anchordream_episodes.json").read_text())
+    assert [s["source"] for s in sources] == ["seed", "synthetic"]
+    report = (out / "report.md").read_text()
+    assert "| row | episodes (frames) | success | Wilson 95% |" in report and "## Goals" in report
+
+    # a second run keeps every finished stage: nothing trained or rolled out again
+    again = _run(out)
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    assert "lerobot-train" not in again.stdout and f"Lift seed {100_000}" not in again.stdout
+    assert json.loads((out / "results.json").read_text())["rows"] == rows
+
+
+def test_wilson_intervals_match_scipys():
+    """Wilson's score interval (Wilson 1927) against SciPy's independent implementation
+    (``binomtest(k, n).proportion_ci(method="wilson")``), from no success to all."""
+    binomtest = pytest.importorskip("scipy.stats").binomtest
+    sys.path.insert(0, str(SCRIPT.parent))
+    from policy import wilson
+
+    for k, n in [(0, 50), (1, 50), (11, 50), (25, 50), (49, 50), (50, 50), (3, 7)]:
+        ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        np.testing.assert_allclose(wilson(k, n), (ci.low, ci.high), atol=1e-4)
