@@ -332,10 +332,24 @@ def report(out: Path, c: dict, rows: dict, timings: dict) -> str:
     lines += ["", "## Goals", ""]
     for text, met, detail in goals(rows):
         lines.append(f"- {'MET' if met else 'MISSED'}: {text} ({detail})")
+    lines += [""] + [f"![{row}](rollouts_{row}.png)" for row in rows]
     lines += ["", "Rollout videos: " + ", ".join(f"[{row}]({Path(v).relative_to(out)})" for row, r in rows.items()
                                                   for v in r["videos"]), "",
               "Stage times this sitting (s): " + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()), ""]
     return "\n".join(lines)
+
+
+def sheets(out: Path, c: dict, table: dict) -> None:
+    """``rollouts_<row>.png``: each row's first kept rollout, frame by frame."""
+    from anchordream.video import contact_sheet, read_video
+
+    for row, r in table.items():
+        if r["videos"]:
+            frames, _ = read_video(r["videos"][0])
+            done = json.loads((out / "policies" / row / "rollouts.json").read_text())
+            verdict = "success" if done["successes"][0] else "failure"
+            contact_sheet(frames, out / f"rollouts_{row}.png", columns=10, max_frames=20,
+                          title=f"{labels(c)[row]}: rollout seed {done['seeds'][0]}, {verdict}")
 
 
 def main(argv=None) -> int:
@@ -386,6 +400,7 @@ def main(argv=None) -> int:
                       "low": low, "high": high, "steps": trained[row]["steps"],
                       "train_seconds": trained[row]["seconds"], "rollout_seconds": done[row]["seconds"],
                       "videos": done[row]["videos"], "dataset": str(made[row])}
+    sheets(out, c, table)
     (out / "results.json").write_text(json.dumps({"config": c, "policy": POLICY, "rows": table,
                                                   "goals": goals(table)}, indent=1))
     text = report(out, c, table, timings)
