@@ -233,6 +233,8 @@ class LeRobotWriter:
     @staticmethod
     def _add(ds, ep: Mapping[str, Any], n: int) -> None:
         """One episode of ``n`` frames, added frame by frame and saved."""
+        from datasets.utils.logging import disable_progress_bar
+
         state_key, action_key = _keys(ep)
         state = np.asarray(ep["state"], dtype=np.float32)
         action = np.asarray(ep["action"], dtype=np.float32)
@@ -241,6 +243,10 @@ class LeRobotWriter:
             frame = {state_key: state[t], action_key: action[t], "task": str(ep["task"])}
             frame.update({k: v[t] for k, v in videos.items()})
             ds.add_frame(frame)
+        # reading a dataset meanwhile (the seed episodes, rewrite_seeds) goes through LeRobot's
+        # SuppressProgressBars, which turns Hugging Face's progress bars back on as it exits: a
+        # "Map" bar per saved episode
+        disable_progress_bar()
         ds.save_episode()
 
 

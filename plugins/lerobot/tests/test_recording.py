@@ -417,7 +417,7 @@ def test_include_seeds_copying_another_action_space_is_refused_with_the_rewrite_
     assert "\n" not in str(err.value) and not (tmp_path / "out").exists()
 
 
-def test_rewritten_seeds_join_the_synthetic_episodes_in_their_action_space(tmp_path):
+def test_rewritten_seeds_join_the_synthetic_episodes_in_their_action_space(tmp_path, capfd):
     """The seeds' recorded actions are another space; read with actions: false, the pipeline
     writes seeds and synthetic episodes alike with the next state as the action (absolute joint
     targets), the seeds' own recorded frames as their videos."""
@@ -452,6 +452,7 @@ def test_rewritten_seeds_join_the_synthetic_episodes_in_their_action_space(tmp_p
         output: {{path: {tmp_path / 'out'}, params: {{include_seeds: true, rewrite_seeds: true}}}}
         """).lstrip())
     assert main(["synthesize", str(manifest)]) == 0
+    assert "Map:" not in capfd.readouterr().err   # no Hugging Face progress bar per saved episode
     out = tmp_path / "out" / "dataset"
     ds, episode, state, action = written_table(out)
     assert ds.meta.total_episodes == 4 and ds.meta.features["action"]["names"] == SO101_NAMES
