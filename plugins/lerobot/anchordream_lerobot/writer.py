@@ -46,6 +46,7 @@ from anchordream import atomic
 from anchordream.errors import AnchorDreamError
 
 from .features import WriterParams
+from .scheduling import KeepScheduling
 
 #: SVT-AV1, lerobot's default encoder, dies with SIGFPE on smaller frames (seen at 16 px)
 MIN_VIDEO_SIZE = 32
@@ -203,6 +204,7 @@ class LeRobotWriter:
         tmp = atomic.unused_dir_name(path)   # LeRobotDataset.create makes the folder itself
         synthetic = atomic.unused_dir_name(tmp) if self.params.include_seeds and not rewrite else tmp
         repo_id = self.params.repo_id or f"local/{path.name}"
+        scheduling = KeepScheduling()   # SVT-AV1 makes an encoding root process real-time
         ds = LeRobotDataset.create(repo_id, fps=int(fps), features=features, root=synthetic,
                                    robot_type=robot_type, use_videos=self.params.use_videos,
                                    video_backend="pyav")
@@ -210,10 +212,10 @@ class LeRobotWriter:
         try:
             if rewrite:
                 for k, ep in enumerate(seed_episodes()):
-                    self._add(ds, ep, _check(k, ep, features, "seed"))
+                    self._add(ds, ep, _check(k, ep, features, "seed"), scheduling)
                     sources.append({"source": "seed", "seed_episode": k, **dict(ep.get("provenance") or {})})
             for i, ep in enumerate(itertools.chain([first], episodes)):
-                self._add(ds, ep, _check(i, ep, features))
+                self._add(ds, ep, _check(i, ep, features), scheduling)
                 sources.append({"source": "synthetic", **dict(ep.get("provenance") or {})})
             ds.finalize()
             if self.params.include_seeds and not rewrite:
@@ -225,14 +227,16 @@ class LeRobotWriter:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
         finally:
+            scheduling.restore()
             if synthetic != tmp:
                 shutil.rmtree(synthetic, ignore_errors=True)
         atomic.replace_dir(tmp, path)
         return path
 
     @staticmethod
-    def _add(ds, ep: Mapping[str, Any], n: int) -> None:
-        """One episode of ``n`` frames, added frame by frame and saved."""
+    def _add(ds, ep: Mapping[str, Any], n: int, scheduling: KeepScheduling) -> None:
+        """One episode of ``n`` frames, added frame by frame and saved; the process's scheduling
+        then put back (:mod:`.scheduling`)."""
         from datasets.utils.logging import disable_progress_bar
 
         state_key, action_key = _keys(ep)
@@ -248,6 +252,7 @@ class LeRobotWriter:
         # "Map" bar per saved episode
         disable_progress_bar()
         ds.save_episode()
+        scheduling.restore()
 
 
 def _aggregate(seeds: Path, synthetic: Path, target: Path, repo_id: str) -> int:

@@ -217,3 +217,24 @@ def test_a_damaged_dataset_is_one_named_error(seed_dir, tmp_path, capfd, damage,
             read(folder)
         assert "\n" not in str(err.value)
     assert capfd.readouterr().err == ""   # nor datasets' own log lines
+
+
+def test_writing_a_dataset_leaves_the_process_scheduling_as_it_was(tmp_path):
+    """SVT-AV1 (LeRobot's encoder) switches a root process to SCHED_FIFO 99 when it opens an
+    encoder; the writer puts every thread's policy back after each episode."""
+    import os
+
+    if not hasattr(os, "sched_getscheduler"):
+        pytest.skip("no POSIX scheduling calls here")
+    before = os.sched_getscheduler(0)
+    frames = np.zeros((4, 32, 32, 3), np.uint8)
+    episodes = [{"videos": {"front": frames}, "state": np.zeros((4, 2)), "action": np.zeros((4, 2)), "task": "t"}
+                for _ in range(2)]
+    anchordream.dataset_writer("lerobot").write(tmp_path / "ds", episodes, 5)
+    policies = {}
+    for tid in ([int(t) for t in os.listdir("/proc/self/task")] if os.path.isdir("/proc/self/task") else [0]):
+        try:
+            policies[tid] = os.sched_getscheduler(tid)
+        except OSError:   # a thread that ended meanwhile
+            pass
+    assert set(policies.values()) == {before}, policies
