@@ -68,6 +68,21 @@ def _camera_observables(env, cameras: Sequence[str]) -> list[str]:
     return sorted(n for n in env.observation_names if n.startswith(tuple(f"{c}_" for c in cameras)))
 
 
+def _return_freed_memory() -> None:
+    """Hand the heap's free pages back to the system (glibc's ``malloc_trim``; elsewhere nothing).
+    Each episode's hard reset frees the old sim's GL context (about 250 MB with Mesa's EGL,
+    :mod:`.gl_context`) and the next builds one; glibc keeps what was freed, fragmented by the
+    writer's allocations in between, and the replay's RSS climbed some 600 MB over its first
+    episodes before levelling (1.7 GB in use, 2.6 GB resident): trimmed, it stays at what is used."""
+    import ctypes
+
+    try:
+        trim = ctypes.CDLL(None).malloc_trim   # the process's own symbols: libc's
+    except (OSError, AttributeError):          # not glibc
+        return
+    trim(0)
+
+
 def _draw(env, observables: Sequence[str], on: bool) -> None:
     """robosuite draws its camera observables at every control step; the replay turns them on
     only at the steps it observes (half the drawing at 20 fps, and none while settling)."""
@@ -162,6 +177,7 @@ def replay(task: str, seed_file: str | Path, trajectories: Sequence[Trajectory],
                     recorder = _Recorder(evaluator, traj, cameras, list(objects.values()), drawn)
                     outcome = evaluator.run(traj, (seeds or {}).get(seed_id), observe=recorder,
                                             at=list(recorder.frames_at))
+                    _return_freed_memory()
                     _save_truth(stage / "truth" / f"episode_{i:06d}.safetensors", recorder.rows, cameras, traj.id)
                     entries.append({"episode_index": i, "id": traj.id, "seed_id": seed_id,
                                     "seed_demo": evaluator.seed_demo(traj), "length": len(traj),
