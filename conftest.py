@@ -61,3 +61,14 @@ def pytest_runtest_makereport(item, call):
         report.outcome = "skipped"
         report.longrepr = (str(item.path), item.location[1] or 0, f"Skipped: {excinfo.value}")
     return report
+
+
+def pytest_runtest_teardown(item):
+    """A test that writes LeRobot videos with LeRobot itself (as ``lerobot-record`` does) leaves a
+    root worker on SCHED_FIFO 99 (SVT-AV1's doing: anchordream_lerobot.scheduling), which then
+    preempts the other workers; put it back after each test."""
+    try:
+        from anchordream_lerobot.scheduling import leave_realtime
+    except ImportError:
+        return
+    leave_realtime()

@@ -67,3 +67,21 @@ class KeepScheduling:
             except OSError:
                 pass
         return moved
+
+
+def leave_realtime() -> list[int]:
+    """Every thread of this process on a real-time policy moved to the normal one (``SCHED_OTHER``);
+    returns their ids. For a process that encoded with LeRobot directly (a test recording a
+    dataset as ``lerobot-record`` does)."""
+    if not hasattr(os, "sched_setscheduler"):
+        return []
+    moved = []
+    for tid in _threads():
+        now = _policy(tid)
+        if now is not None and now[0] in REALTIME:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                moved.append(tid)
+            except OSError:
+                pass
+    return moved

@@ -221,20 +221,29 @@ def test_a_damaged_dataset_is_one_named_error(seed_dir, tmp_path, capfd, damage,
 
 def test_writing_a_dataset_leaves_the_process_scheduling_as_it_was(tmp_path):
     """SVT-AV1 (LeRobot's encoder) switches a root process to SCHED_FIFO 99 when it opens an
-    encoder; the writer puts every thread's policy back after each episode."""
+    encoder; the writer puts every thread's policy back after each episode. (Another test's
+    dataset, written with LeRobot directly, may have left this worker real-time: it starts
+    from the normal policy.)"""
     import os
+
+    from anchordream_lerobot.scheduling import REALTIME, _threads, leave_realtime
 
     if not hasattr(os, "sched_getscheduler"):
         pytest.skip("no POSIX scheduling calls here")
-    before = os.sched_getscheduler(0)
+
+    def policies() -> dict[int, int]:
+        out = {}
+        for tid in _threads():
+            try:
+                out[tid] = os.sched_getscheduler(tid)
+            except OSError:   # a thread that ended meanwhile
+                pass
+        return out
+
+    leave_realtime()
     frames = np.zeros((4, 32, 32, 3), np.uint8)
     episodes = [{"videos": {"front": frames}, "state": np.zeros((4, 2)), "action": np.zeros((4, 2)), "task": "t"}
                 for _ in range(2)]
     anchordream.dataset_writer("lerobot").write(tmp_path / "ds", episodes, 5)
-    policies = {}
-    for tid in ([int(t) for t in os.listdir("/proc/self/task")] if os.path.isdir("/proc/self/task") else [0]):
-        try:
-            policies[tid] = os.sched_getscheduler(tid)
-        except OSError:   # a thread that ended meanwhile
-            pass
-    assert set(policies.values()) == {before}, policies
+    after = policies()
+    assert not [tid for tid, policy in after.items() if policy in REALTIME], after
