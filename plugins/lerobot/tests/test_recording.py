@@ -96,6 +96,31 @@ def identity_episodes(reader, path: Path, trajectories: list[Trajectory], robot=
              **state_and_action(t, robot)} for t, v in zip(trajectories, videos)]
 
 
+def synthesize_manifest(tmp_path: Path, root: Path, name: str, seed_params: dict | None = None,
+                        output_params: dict | None = None) -> Path:
+    """An SO-101 synthesize manifest on the seed dataset ``root``: one identity expansion per seed,
+    the tiny model at ``tmp_path / "model"``, a 32 px camera, output under ``tmp_path / "out"``."""
+    import yaml
+
+    manifest = {
+        "version": 1, "name": name, "task": "pick up the cube",
+        "seed": {"reader": "lerobot", "path": str(root), **({"params": seed_params} if seed_params else {})},
+        "embodiment": {"name": "so101"},
+        "cameras": [{"name": "front", "width": SIZE, "height": SIZE, "fovy": 60, "position": [0.5, 0.3, 0.35],
+                     "look_at": [0.15, 0.0, 0.1]}],
+        "expand": {"per_seed": 1, "operators": [{"name": "segment"}]},
+        "render": {"renderer": "mujoco"},
+        "backbone": {"name": "cosmos", "model": str(tmp_path / "model"),
+                     "params": {"device": "cpu", "safety_checker": "none"},
+                     "generation": {"steps": 1, "guidance": 1.0, "window": 17, "seed": 0}},
+        "execution": {"executor": "serial"},
+        "output": {"path": str(tmp_path / "out"), **({"params": output_params} if output_params else {})},
+    }
+    path = tmp_path / "manifest.yaml"
+    path.write_text(yaml.safe_dump(manifest, sort_keys=False))
+    return path
+
+
 def written_table(root: Path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -354,28 +379,7 @@ def test_synthesize_on_an_so101_recording_writes_its_names_units_robot_type_and_
 
     root, states, _ = so101
     build_tiny_model(tmp_path / "model")
-    manifest = tmp_path / "manifest.yaml"
-    manifest.write_text(textwrap.dedent(f"""
-        version: 1
-        name: so101-synthesize
-        task: pick up the cube
-        seed: {{reader: lerobot, path: {root}}}
-        embodiment: {{name: so101}}
-        cameras:
-          - {{name: front, width: 32, height: 32, fovy: 60, position: [0.5, 0.3, 0.35], look_at: [0.15, 0.0, 0.1]}}
-        expand:
-          per_seed: 1
-          operators:
-            - name: segment
-        render: {{renderer: mujoco}}
-        backbone:
-          name: cosmos
-          model: {tmp_path / 'model'}
-          params: {{device: cpu, safety_checker: none}}
-          generation: {{steps: 1, guidance: 1.0, window: 17, seed: 0}}
-        execution: {{executor: serial}}
-        output: {{path: {tmp_path / 'out'}}}
-        """).lstrip())
+    manifest = synthesize_manifest(tmp_path, root, "so101-synthesize")
     assert main(["synthesize", str(manifest)]) == 0
     ds, episode, state, action = written_table(tmp_path / "out" / "dataset")
     info = json.loads((tmp_path / "out" / "dataset" / "meta" / "info.json").read_text())
@@ -429,28 +433,9 @@ def test_rewritten_seeds_join_the_synthetic_episodes_in_their_action_space(tmp_p
 
     root, states = osc_like(tmp_path)
     build_tiny_model(tmp_path / "model")
-    manifest = tmp_path / "manifest.yaml"
-    manifest.write_text(textwrap.dedent(f"""
-        version: 1
-        name: so101-rewrite-seeds
-        task: pick up the cube
-        seed: {{reader: lerobot, path: {root}, params: {{actions: false, cameras: {{front: observation.images.front}}}}}}
-        embodiment: {{name: so101}}
-        cameras:
-          - {{name: front, width: {SIZE}, height: {SIZE}, fovy: 60, position: [0.5, 0.3, 0.35], look_at: [0.15, 0.0, 0.1]}}
-        expand:
-          per_seed: 1
-          operators:
-            - name: segment
-        render: {{renderer: mujoco}}
-        backbone:
-          name: cosmos
-          model: {tmp_path / 'model'}
-          params: {{device: cpu, safety_checker: none}}
-          generation: {{steps: 1, guidance: 1.0, window: 17, seed: 0}}
-        execution: {{executor: serial}}
-        output: {{path: {tmp_path / 'out'}, params: {{include_seeds: true, rewrite_seeds: true}}}}
-        """).lstrip())
+    manifest = synthesize_manifest(tmp_path, root, "so101-rewrite-seeds",
+                                   seed_params={"actions": False, "cameras": {"front": "observation.images.front"}},
+                                   output_params={"include_seeds": True, "rewrite_seeds": True})
     assert main(["synthesize", str(manifest)]) == 0
     assert "Map:" not in capfd.readouterr().err   # no Hugging Face progress bar per saved episode
     out = tmp_path / "out" / "dataset"
