@@ -85,7 +85,7 @@ def config(args) -> dict:
     return {"seeds": args.seeds, "per_seed": args.per_seed, "truth_per_seed": args.truth_per_seed, "size": 96, "every": 4, "evaluate": args.evaluate,
             "steps": args.steps, "batch": args.batch, "window": args.window, "denoise": args.denoise,
             "model": ["--layers", str(args.layers), "--heads", str(args.heads), "--head-dim", str(args.head_dim),
-                      "--transformer-patch", str(args.transformer_patch)],
+                      "--transformer-patch", str(args.transformer_patch), "--temporal-patch", str(args.temporal_patch)],
             "checkpoint_every": 100}
 
 
@@ -514,6 +514,9 @@ def main(argv=None) -> int:
     parser.add_argument("--head-dim", type=int, default=32)
     parser.add_argument("--transformer-patch", type=int, default=4,
                         help="latent pixels per token side (4: 36 tokens a 96x96 frame, 0.55 s a step of 4 here)")
+    parser.add_argument("--temporal-patch", type=int, default=1,
+                        help="frames per token (2 with --window 24: a window reaches the grasp from the first frame "
+                             "for as many tokens as 12 frames at 1)")
     parser.add_argument("--denoise", type=int, default=20, help="denoising steps per window")
     parser.add_argument("--window", type=int, default=17,
                         help="frames a training sample and a generated window hold (17: 3.4 s at 5 fps)")

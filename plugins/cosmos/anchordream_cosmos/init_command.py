@@ -35,7 +35,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--heads", type=_positive, default=4, help="attention heads")
     parser.add_argument("--head-dim", type=_positive, default=32, help="width per head (width = heads x this)")
     parser.add_argument("--transformer-patch", type=_positive, default=2,
-                        help="latent pixels per transformer patch side (temporal patch 1)")
+                        help="latent pixels per transformer patch side")
+    parser.add_argument("--temporal-patch", type=_positive, default=1,
+                        help="latent frames per transformer token (windows must then be a multiple of it: "
+                             "p times fewer tokens, so a window can span a whole episode)")
     parser.add_argument("--no-render", action="store_true", help="no render channels (the 'no render' ablation)")
     parser.add_argument("--no-trajectory", action="store_true",
                         help="no trajectory embedder (the 'no trajectory tokens' ablation)")
@@ -73,13 +76,14 @@ def init_model(args: argparse.Namespace) -> str:
     autoencoder = fit_patch_autoencoder([real, render], patch_size=args.patch_size, z_dim=args.z_dim,
                                         seed=args.seed, scale=args.latent_scale)
     psnr = {kind: reconstruction_psnr(autoencoder, frames) for kind, frames in (("real", real), ("render", render))}
+    patch = (args.temporal_patch, args.transformer_patch, args.transformer_patch)
     build_scratch_model(args.out, autoencoder, layers=args.layers, heads=args.heads, head_dim=args.head_dim,
-                        patch=(1, args.transformer_patch, args.transformer_patch), anchored=not args.no_render,
+                        patch=patch, anchored=not args.no_render,
                         trajectory_length=0 if args.no_trajectory else args.trajectory_length, seed=args.seed)
     width = args.heads * args.head_dim
     return (f"autoencoder: {args.patch_size}x{args.patch_size} patches -> {args.z_dim} channels, PSNR "
             f"{psnr['real']:.1f} dB on {len(real)} real frames, {psnr['render']:.1f} dB on {len(render)} render "
-            f"frames\nmodel: {args.layers} blocks of width {width}, transformer patch {args.transformer_patch}, "
+            f"frames\nmodel: {args.layers} blocks of width {width}, transformer patch {'x'.join(map(str, patch))}, "
             f"{'no render' if args.no_render else 'anchored on the render'}, "
             f"{'no trajectory tokens' if args.no_trajectory else f'{args.trajectory_length} trajectory tokens'} "
             f"-> {args.out}\nnext: backbone.model: {args.out}, train.params.mode: full, then anchordream train")

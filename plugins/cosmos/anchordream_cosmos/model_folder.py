@@ -61,6 +61,7 @@ class ModelGeometry:
     temporal: int     # frames per latent frame (the VAE's temporal compression)
     patch: int        # latent pixels per transformer patch side
     max_size: tuple[int, int, int]   # (frames, height, width) in latents, the transformer's reach
+    temporal_patch: int = 1   # latent frames per transformer token
 
     @classmethod
     def from_configs(cls, transformer: Mapping[str, Any], vae: Mapping[str, Any]) -> ModelGeometry:
@@ -70,7 +71,7 @@ class ModelGeometry:
         max_size = tuple(int(v) for v in transformer.get("max_size", DEFAULT_MAX_SIZE))
         if len(patch) != 3 or len(max_size) != 3:
             raise ValueError(f"patch_size {patch} and max_size {list(max_size)} need 3 values each")
-        return cls(spatial=spatial, temporal=temporal, patch=patch[1], max_size=max_size)
+        return cls(spatial=spatial, temporal=temporal, patch=patch[1], max_size=max_size, temporal_patch=patch[0])
 
     @property
     def divisor(self) -> int:
@@ -100,6 +101,12 @@ class ModelGeometry:
         if (window - 1) % self.temporal:
             found.append(f"window {window} does not fit the VAE: use {self.temporal}k+1 frames "
                          f"(e.g. {window - (window - 1) % self.temporal})")
+        latent_frames = (window - 1) // self.temporal + 1
+        if not (window - 1) % self.temporal and latent_frames % self.temporal_patch:
+            fit = next(w for w in range(window, window + self.temporal * self.temporal_patch + 1)
+                       if not (w - 1) % self.temporal and not ((w - 1) // self.temporal + 1) % self.temporal_patch)
+            found.append(f"window {window} makes {latent_frames} latent frames, which the transformer's temporal "
+                         f"patch of {self.temporal_patch} does not divide: use e.g. {fit} frames")
         if (window - 1) // self.temporal + 1 > max_t:
             found.append(f"window {window} is longer than this model's {(max_t - 1) * self.temporal + 1} frames")
         return found

@@ -19,6 +19,12 @@ so sampling and training, which both call :meth:`forward` with ``fps``, get the 
 
 Channel order seen by the patch embedding: noisy latents, render latents, condition mask,
 padding mask (the stock model's last two stay last).
+
+A temporal patch (``patch_size[0] > 1``, which the released checkpoints do not use but a model
+built from scratch may, to reach a whole episode in one window: p frames a token) gets one
+noise level per token: diffusers' per-frame timesteps assume ``p_t = 1``, so each group of p
+latent frames is given the noisiest of its levels (a group holding a clean conditioning frame
+and noisy ones is noisy; the condition mask channel still says which of its frames are clean).
 """
 
 from __future__ import annotations
@@ -94,6 +100,16 @@ class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
             TrajectoryEmbedder(trajectory_feature_dim, trajectory_length, text_embed_dim)
             if trajectory_length > 0 else None)
         self._init_anchor_weights()
+        self._frames_per_token = 1   # set by forward for the timestep embedding (see the module's note)
+        self.time_embed.register_forward_pre_hook(self._token_timesteps)
+
+    def _token_timesteps(self, module, args):
+        """The time embedding's pre-hook: B*F per-frame timesteps -> B*F/p per token frame."""
+        p = self._frames_per_token
+        if p == 1:
+            return None
+        hidden, timestep = args
+        return hidden, timestep.reshape(-1, p).amax(1)
 
     @property
     def latent_channels(self) -> int:
@@ -176,4 +192,14 @@ class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
             encoder_hidden_states = torch.cat([encoder_hidden_states, tokens], dim=1)
         # the parent's rotary embedding takes fps=None as unscaled positions
         fps = fps if self.config.rope_fps_modulation else None
-        return super().forward(hidden_states, timestep, encoder_hidden_states, fps=fps, **kwargs)
+        p_t = self.config.patch_size[0]
+        if hidden_states.shape[2] % p_t:
+            raise AnchorDreamError(f"{hidden_states.shape[2]} latent frames do not split into this transformer's "
+                                   f"temporal patches of {p_t}; give windows of a multiple of {p_t} latent frames")
+        if p_t == 1 or timestep.ndim != 5:
+            return super().forward(hidden_states, timestep, encoder_hidden_states, fps=fps, **kwargs)
+        self._frames_per_token = p_t
+        try:
+            return super().forward(hidden_states, timestep, encoder_hidden_states, fps=fps, **kwargs)
+        finally:
+            self._frames_per_token = 1

@@ -107,7 +107,7 @@ def autoencoder(pairs):
     return fit_patch_autoencoder([f for e in pairs for f in (e.real, e.render)])
 
 
-def trainer_for(model, output, episodes, steps: int, **params):
+def trainer_for(model, output, episodes, steps: int, window: int = TRAIN_WINDOW, **params):
     """The full-mode trainer ``anchordream train`` builds, on episodes already read."""
     from anchordream_cosmos.backbone import CosmosBackbone
     from anchordream_cosmos.train_params import TrainParams
@@ -116,7 +116,7 @@ def trainer_for(model, output, episodes, steps: int, **params):
     backbone = CosmosBackbone(model=model, device="cpu", dtype="float32", safety_checker="none",
                               text_cache=output / "text_cache", max_sequence_length=32)
     settings = TrainSettings(steps=steps, learning_rate=1e-3, batch_size=2, lora_rank=16, lora_alpha=16,
-                             window=TRAIN_WINDOW, condition_frames=1,
+                             window=window, condition_frames=1,
                              params=TrainParams(mode="full", checkpoint_every=2, **params))
     return CosmosTrainer(backbone, episodes, settings, output)
 
@@ -207,6 +207,53 @@ def test_ablation_folders_load_and_train_a_step(tmp_path, pairs, autoencoder, ab
     moved = {n for n, p in zip(trainer.names, trainer.trainable) if not torch.equal(p, before[n])}
     assert moved == set(before)   # the zero trajectory embedder too: it has gradients
     assert load_pipeline(tmp_path / "out" / "model").transformer.config.anchor_channels == config.anchor_channels
+
+
+def test_a_temporal_patch_gives_each_token_its_noisiest_frame_and_trains_and_generates(tmp_path, pairs, autoencoder,
+                                                                                    arm):
+    """Two latent frames a token (``anchordream-cosmos-init --temporal-patch 2``): half the
+    tokens, so a window can reach further; windows must hold whole tokens."""
+    from anchordream_cosmos.backbone import CosmosBackbone
+    from anchordream_cosmos.loading import load_pipeline
+    from anchordream_cosmos.model_folder import ModelFolder
+    from anchordream_cosmos.scratch import build_scratch_model
+
+    model = build_scratch_model(tmp_path / "model", autoencoder, **TINY, patch=(2, 2, 2))
+    transformer = load_pipeline(model).transformer.eval()
+    assert tuple(transformer.config.patch_size) == (2, 2, 2)
+    gen = torch.Generator().manual_seed(0)
+    shape = (1, 16, 4, 8, 8)
+    inputs = dict(hidden_states=torch.randn(shape, generator=gen), anchor_latents=torch.randn(shape, generator=gen),
+                  encoder_hidden_states=torch.randn(1, 4, transformer.config.text_embed_dim, generator=gen),
+                  condition_mask=torch.zeros(1, 1, 4, 8, 8), padding_mask=torch.zeros(1, 1, 32, 32), return_dict=False)
+
+    def velocity(levels):
+        with torch.no_grad():
+            return transformer(timestep=torch.tensor(levels).view(1, 1, -1, 1, 1), **inputs)[0]
+
+    with torch.no_grad():
+        one_level = transformer(timestep=torch.tensor([0.5]), **inputs)[0]
+    torch.testing.assert_close(velocity([0.5, 0.5, 0.5, 0.5]), one_level)   # another broadcast: rounding
+    # a clean conditioning frame beside a noisy one: the token is noisy
+    torch.testing.assert_close(velocity([1e-4, 0.5, 0.5, 0.5]), velocity([0.5, 0.5, 0.5, 0.5]), rtol=0, atol=0)
+    torch.testing.assert_close(velocity([0.5, 0.5, 0.2, 0.9]), velocity([0.5, 0.5, 0.9, 0.9]), rtol=0, atol=0)
+    assert not torch.allclose(velocity([0.5, 0.5, 0.9, 0.9]), one_level, atol=1e-3)
+
+    geometry = ModelFolder.read(model).geometry
+    assert geometry.problems((32, 32), 8) == []
+    assert geometry.problems((32, 32), 9) == [
+        "window 9 makes 9 latent frames, which the transformer's temporal patch of 2 does not divide: use e.g. 10 frames"]
+    trainer_for(model, tmp_path / "out", pairs, 2, window=8).run()
+
+    backbone = CosmosBackbone(arm, model=tmp_path / "out" / "model", device="cpu", safety_checker="none",
+                              max_sequence_length=32)
+    render = np.random.default_rng(0).integers(0, 256, (12, 32, 32, 3), dtype=np.uint8)
+    frames = backbone.generate(render, "pick up the cube", make_trajectory(12),   # two windows, one frame shared
+                               GenerationSettings(steps=2, guidance=1.0, window=8, condition_frames=1)).frames
+    assert frames.shape == (12, 32, 32, 3)
+    with pytest.raises(AnchorDreamError, match="temporal patch of 2"):
+        backbone.generate(render, "pick up the cube", make_trajectory(12),
+                          GenerationSettings(steps=2, guidance=1.0, window=9))
 
 
 def test_a_folder_whose_vae_is_another_class_is_refused(tmp_path, autoencoder):
