@@ -86,7 +86,7 @@ def config(args) -> dict:
             "steps": args.steps, "batch": args.batch, "window": args.window, "denoise": args.denoise,
             "model": ["--layers", str(args.layers), "--heads", str(args.heads), "--head-dim", str(args.head_dim),
                       "--transformer-patch", str(args.transformer_patch), "--temporal-patch", str(args.temporal_patch)],
-            "checkpoint_every": 100}
+            "checkpoint_every": 100, "object_weight": args.object_weight}
 
 
 def manifest(out: Path, c: dict, row: str | None, *, model: Path | None) -> dict:
@@ -108,7 +108,8 @@ def manifest(out: Path, c: dict, row: str | None, *, model: Path | None) -> dict
         m["train"] = {"steps": c["steps"], "learning_rate": 5e-4, "batch_size": c["batch"],
                       "output": str(out / "models" / row / "train"),
                       "params": {"mode": "full", "checkpoint_every": c["checkpoint_every"], "warmup_steps":
-                                 min(200, c["steps"] // 10), "seed": 0, **FROM_SCRATCH_NOISE}}
+                                 min(200, c["steps"] // 10), "seed": 0, **FROM_SCRATCH_NOISE,
+                                 **({"object_weight": c["object_weight"]} if c.get("object_weight") else {})}}
     return m
 
 
@@ -517,6 +518,8 @@ def main(argv=None) -> int:
     parser.add_argument("--temporal-patch", type=int, default=1,
                         help="frames per token (2 with --window 24: a window reaches the grasp from the first frame "
                              "for as many tokens as 12 frames at 1)")
+    parser.add_argument("--object-weight", type=float, default=0.0,
+                        help="train.params.object_weight: the cube's latent positions weigh 1 + this in the loss")
     parser.add_argument("--denoise", type=int, default=20, help="denoising steps per window")
     parser.add_argument("--window", type=int, default=17,
                         help="frames a training sample and a generated window hold (17: 3.4 s at 5 fps)")

@@ -63,6 +63,15 @@ class TrainParams(BaseModel):
         2, ge=0, description="most clean conditioning latent frames (AnchorDream and Cosmos-Predict2: "
                              "max_num_conditional_frames=2, the 5 frames a later window continues from)")
 
+    object_weight: float = Field(
+        0.0, ge=0, description="extra loss weight on the latent positions that show the scene's objects: 1 + this "
+                               "there, 1 elsewhere (training.object_weights: pixels off the seeds' median frame by "
+                               "more than object_threshold, outside the render's robot mask); 0: Cosmos' objective. "
+                               "For a model trained from scratch whose objects are a few pixels of the frame")
+    object_threshold: float = Field(
+        24.0, gt=0, description="grey levels (RMS over the colour channels) a pixel must differ from the seeds' "
+                                "median frame by to count as an object's, with object_weight")
+
     gradient_checkpointing: bool | None = Field(
         None, description="recompute each transformer block's activations in the backward pass instead of "
                           "keeping them (about a third more compute for a fraction of the activation memory, "

@@ -24,7 +24,9 @@ so any number of processes gives the losses and the adapter of one (to float rou
 The loss is Cosmos-Predict2's Video2World training objective in the parametrisation of the
 sampler in :mod:`.pipeline` (:mod:`.objective`): log-normal sigma scaled by the square root
 of the window's latent frames, the EDM weighting and loss scale, 0 to 2 clean conditioning
-latent frames, text (and optionally trajectory) dropout.
+latent frames, text (and optionally trajectory) dropout. ``object_weight`` (off by default)
+weighs up the latent positions that show the scene's objects (:mod:`.object_weights`), for a
+model trained from scratch whose objects are a few pixels of the frame.
 
 Trained (``train.params.mode``): ``lora``, the LoRA matrices, the patch embedding and the
 trajectory embedder (when the model is conditioned on trajectories), all else frozen;

@@ -41,13 +41,14 @@ class Batch:
     condition_latent_frames: list[int]
     fps: int
     episodes: list[str]
+    objects: torch.Tensor | None = None   # (B, 1, f, h, w) where the objects are (train.params.object_weight)
 
 
 def sample_batch(trainer, step: int) -> Batch:
     """This process's samples (``trainer.samples`` of the global batch) of ``step``."""
     s = trainer.settings
     p = s.params
-    reals, renders, trajs, masks, cond, embeds, ids, noises, sigmas = [], [], [], [], [], [], [], [], []
+    reals, renders, trajs, masks, cond, embeds, ids, noises, sigmas, objects = [], [], [], [], [], [], [], [], [], []
     for sample in trainer.samples:
         rng = np.random.default_rng([p.seed, step, sample])
         index = int(rng.integers(len(trainer.episodes)))
@@ -59,6 +60,8 @@ def sample_batch(trainer, step: int) -> Batch:
         real, render = trainer.windows.latents(index, start)
         reals.append(real)
         renders.append(render)
+        if trainer.objects is not None:
+            objects.append(trainer.objects.window(index, start, s.window))
         cond.append(int(rng.integers(p.min_condition_latent_frames, p.max_condition_latent_frames + 1)))
         embeds.append(_dropped_prompt(trainer) if rng.random() < p.text_dropout else trainer.embeds[ep.prompt])
         ids.append(ep.id)
@@ -82,7 +85,7 @@ def sample_batch(trainer, step: int) -> Batch:
         trajectory=torch.stack(trajs) if trajs else None,
         trajectory_mask=torch.stack(masks) if masks else None,
         noise=torch.cat(noises), sigma=torch.cat(sigmas), condition_latent_frames=cond,
-        fps=int(round(trainer.episodes[0].fps)), episodes=ids)
+        fps=int(round(trainer.episodes[0].fps)), episodes=ids, objects=torch.cat(objects) if objects else None)
 
 
 def _dropped_prompt(trainer) -> torch.Tensor:

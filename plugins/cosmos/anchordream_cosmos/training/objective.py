@@ -74,10 +74,15 @@ def velocity_weight(sigma: torch.Tensor, weighting: str, sigma_data: float = 1.0
 
 
 def denoising_loss(velocity: torch.Tensor, x0: torch.Tensor, noise: torch.Tensor, sigma: torch.Tensor,
-                   indicator: torch.Tensor, params: TrainParams, sigma_data: float = 1.0) -> torch.Tensor:
-    """Cosmos' scaled, weighted mean over all latent elements; conditioning frames (indicator 1) score zero."""
+                   indicator: torch.Tensor, params: TrainParams, sigma_data: float = 1.0,
+                   objects: torch.Tensor | None = None) -> torch.Tensor:
+    """Cosmos' scaled, weighted mean over all latent elements; conditioning frames (indicator 1)
+    score zero; with ``objects`` (B, 1, f, h, w) in [0, 1], those positions weigh
+    ``1 + params.object_weight``."""
     weight = velocity_weight(sigma, params.loss_weighting, sigma_data).to(velocity.dtype).view(-1, 1, 1, 1, 1)
     error = (velocity - (noise - x0)) ** 2 * (1 - indicator)
+    if objects is not None:
+        error = error * (1 + params.object_weight * objects.to(error.dtype))
     return params.loss_scale * (weight * error).mean()
 
 
@@ -108,4 +113,6 @@ def velocity_loss(trainer, batch: Batch) -> torch.Tensor:
             anchor_latents=anchor, trajectory=trajectory, trajectory_mask=trajectory_mask,
             fps=batch.fps, condition_mask=condition_mask, padding_mask=padding_mask,
             return_dict=False)[0].float()
-    return denoising_loss(velocity, x0, noise, sigma, indicator, trainer.settings.params, trainer.pipe.sigma_data)
+    objects = batch.objects.to(device) if batch.objects is not None else None
+    return denoising_loss(velocity, x0, noise, sigma, indicator, trainer.settings.params, trainer.pipe.sigma_data,
+                          objects)

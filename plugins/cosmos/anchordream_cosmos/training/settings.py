@@ -29,6 +29,9 @@ class TrainSettings:
         # how the losses are computed, not what they are: a resumed run may change these
         for key in ("checkpoint_every", "keep_checkpoints", "gradient_checkpointing", "latent_cache"):
             out["params"].pop(key)
+        if not self.params.object_weight:   # off, the objective of checkpoints made before the option
+            out["params"].pop("object_weight")
+            out["params"].pop("object_threshold")
         if self.params.mode == "full":   # no LoRA to shape
             del out["lora_rank"], out["lora_alpha"]
         return out

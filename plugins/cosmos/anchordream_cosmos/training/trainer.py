@@ -41,7 +41,8 @@ from .distributed import accelerator_for
 from .loss_log import LossProgress
 from .objective import velocity_loss
 from .settings import TrainSettings
-from .window_latents import CachedWindows, EncodedWindows, summaries
+from .object_weights import ObjectMasks
+from .window_latents import CachedWindows, EncodedWindows, WindowEncoder, summaries
 
 
 class CosmosTrainer:
@@ -81,6 +82,10 @@ class CosmosTrainer:
         self.windows = (CachedWindows(self.output / "latents", backbone, episodes, settings.window,
                                       train.window_stride, anchored, accelerator)
                         if train.latent_cache else EncodedWindows(backbone, episodes, settings.window, anchored))
+        self.objects = (ObjectMasks(WindowEncoder(backbone, settings.window, anchored), episodes, self.episodes,
+                                    train.object_threshold, self.pipe.vae_scale_factor_spatial,
+                                    self.pipe.vae_scale_factor_temporal)
+                        if train.object_weight else None)
         checkpointing = train.gradient_checkpointing
         if checkpointing if checkpointing is not None else self.device.type == "cuda":
             self.transformer.enable_gradient_checkpointing()
