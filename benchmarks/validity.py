@@ -464,12 +464,23 @@ def plots(out: Path, results: dict, trained: dict) -> None:
     line_plot(out / "loss.png", losses, "step", "training loss (running mean)")
 
 
+def model_line(c: dict) -> str:
+    """The trained model's size and objective, from the run's ``anchordream-cosmos-init`` flags."""
+    flags = dict(zip(c["model"][::2], c["model"][1::2]))
+    width = int(flags["--heads"]) * int(flags["--head-dim"])
+    patch = f"{flags.get('--temporal-patch', '1')}x{flags['--transformer-patch']}x{flags['--transformer-patch']}"
+    weight = c.get("object_weight") or 0
+    return (f"{flags['--layers']} blocks of width {width}, transformer patch {patch} (frames x latent pixels), "
+            + (f"object weight {weight:g} (the objects' latent positions weigh {1 + weight:g})" if weight
+               else "Cosmos' loss unweighted"))
+
+
 def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, expansion: dict, timings: dict) -> str:
     lines = ["# Anchoring against robosuite's truth (Lift)", "",
              f"{c['seeds']} seeds (cube within +-10 cm), {expansion['accepted']} expanded trajectories at +-10 cm "
              f"(held out), {len(results['full']['curves']) if 'full' in results else 0} of them generated per row; "
              f"agentview {c['size']}x{c['size']} at 5 fps, windows of {c['window']} frames, {c['denoise']} denoising "
-             "steps, guidance 1.", "",
+             "steps, guidance 1.", "", f"Model: {model_line(c)}.", "",
              "| row | first frame px / cm | grasp px / cm | end px / cm | cube found | robot PSNR (mask) | frame PSNR |",
              "|---|---|---|---|---|---|---|"]
     for name in TABLE:
