@@ -6,8 +6,9 @@ at 96x96, 5 fps), writes a manifest beside them and hands it to the demo command
 expand -> render -> generate -> write. The model is the one committed in ``models/lift``:
 trained from scratch on this CPU by ``benchmarks/validity.py`` (its README says the command),
 a linear patch autoencoder and a 6-block anchored Cosmos transformer (transformer patch 2,
-9-frame windows, 35 minutes): it paints the scene and the robot where the render puts it, not
-yet the cube (its README and ``docs/validity/report.md`` have the figures).
+9-frame windows, the cube's latent positions weighted up in the loss): it paints the scene, the
+robot where the render puts it and, coarsely, a red cube at the gripper (6 cm off at the grasp;
+its README and ``docs/validity/report.md`` have the figures).
 """
 
 from __future__ import annotations
