@@ -333,7 +333,7 @@ def report(out: Path, c: dict, rows: dict, timings: dict) -> str:
     for text, met, detail in goals(rows):
         lines.append(f"- {'MET' if met else 'MISSED'}: {text} ({detail})")
     lines += [""] + [f"![{row}](rollouts_{row}.png)" for row in rows]
-    lines += ["", "Rollout videos: " + ", ".join(f"[{row}]({Path(v).relative_to(out)})" for row, r in rows.items()
+    lines += ["", "Rollout videos: " + ", ".join(f"[{row}]({os.path.relpath(v, out)})" for row, r in rows.items()
                                                   for v in r["videos"]), "",
               "Stage times this sitting (s): " + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()), ""]
     return "\n".join(lines)

@@ -530,7 +530,7 @@ def main(argv=None) -> int:
                         help="frames per token (2 with --window 24: a window reaches the grasp from the first frame "
                              "for as many tokens as 12 frames at 1)")
     parser.add_argument("--object-weight", type=float, default=0.0,
-                        help="train.params.object_weight: the cube's latent positions weigh 1 + this in the loss")
+                        help="train.params.object_weight: the objects' latent positions weigh 1 + this in the loss")
     parser.add_argument("--denoise", type=int, default=20, help="denoising steps per window")
     parser.add_argument("--window", type=int, default=17,
                         help="frames a training sample and a generated window hold (17: 3.4 s at 5 fps)")

@@ -29,6 +29,7 @@ import torch
 import torch.nn.functional as F
 
 from anchordream.errors import AnchorDreamError
+from anchordream.generation import pad_frames
 
 #: most frames the background median is taken over
 BACKGROUND_FRAMES = 512
@@ -76,9 +77,7 @@ class ObjectMasks:
 
     def window(self, index: int, start: int, length: int) -> torch.Tensor:
         """(1, 1, f, h, w) float mask of the window of ``length`` frames at ``start``."""
-        frames = self.masks[index][start:start + length]
-        if len(frames) < length:
-            frames = np.concatenate([frames, np.repeat(frames[-1:], length - len(frames), axis=0)])
+        frames = pad_frames(self.masks[index][start:], length)
         groups = [frames[:1]] + [frames[i:i + self.temporal] for i in range(1, length, self.temporal)]
         grid = np.stack([g.any(axis=0) for g in groups])
         return torch.from_numpy(grid).float()[None, None]
