@@ -7,7 +7,7 @@ with the lerobot reader, as a user's training would, and writes the run's page
 (``report.html``, see report.py). ``piper`` (the core, the default):
 scripted PiPER seeds and a tiny random model, the plumbing alone; ``lift`` (the robosuite
 plugin): freshly recorded robosuite Lift seeds and the model trained here from scratch
-(``models/lift``: it paints the scene and the robot, not yet the cube; see its README). Running it again reuses what is up to date.
+(``models/lift``: it paints the scene, the robot and, coarsely, the cube at the gripper; see its README). Running it again reuses what is up to date.
 """
 
 from __future__ import annotations

@@ -25,3 +25,19 @@ def test_the_lift_demo_runs_the_pipeline_on_fresh_seeds_with_the_committed_model
     assert video.shape == (len(episode), 96, 96, 3) and episode.task == "lift the red cube"
     # generated, not the render passed through: the render's background is black
     assert video.mean() > 60
+
+
+def test_every_folder_of_the_committed_model_is_package_data():
+    """A wheel of this plugin (a user's non-editable install) ships the model only through the
+    package-data entries of pyproject.toml, one per folder: a folder added without one is dropped."""
+    import tomllib
+    from pathlib import Path
+
+    from anchordream_robosuite.demo import model_folder
+
+    root = Path(__file__).resolve().parents[1]
+    declared = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    package_dir = root / "anchordream_robosuite"
+    folders = {p.parent for p in model_folder().rglob("*") if p.is_file() and "__pycache__" not in p.parts}
+    needed = {".".join(("anchordream_robosuite", *f.relative_to(package_dir).parts)) for f in folders}
+    assert needed and all(declared.get(name) == ["*"] for name in needed), sorted(needed - set(declared))
