@@ -26,7 +26,9 @@ interrupted run goes on where it stopped (a training from its last checkpoint):
    frame (before any contact: only the render's future and the trajectory tokens can place
    the cube there), at the grasp and at the end; PSNR inside the render's robot mask and over
    the frame. Floors: the seed's own video (the cube where the seed had it), the truth's
-   first frame held still, the mean training frame.
+   first frame held still, the mean training frame. What each input adds: every ablation and
+   the shuffled render against the full model, paired over the same trajectories (the median
+   difference with a bootstrap 95% interval).
 
 It writes ``report.md`` (the table, the goals met or missed, training steps, wall time),
 ``loss.png``, ``error_by_frame.png`` and contact sheets ``sheet_<row>.png`` (truth |
@@ -352,8 +354,53 @@ def measure(videos: dict, evaluated: list[dict], trajectories: dict, drawn: dict
             **{f"{key}_px": median_finite_aware(np.array(v[0])) for key, v in per.items()},
             **{f"{key}_cm": median_finite_aware(np.array(v[1])) for key, v in per.items()},
             "found": float(np.mean(found)), "robot_psnr": float(np.mean(robot_psnr)),
-            "frame_psnr": float(np.mean(frame_psnr)), "curves": [c.tolist() for c in curves]}
+            "frame_psnr": float(np.mean(frame_psnr)), "curves": [c.tolist() for c in curves],
+            # per trajectory, in evaluation order: what the paired comparisons of rows are made of
+            "per": {"first_cm": per["first"][1], "grasp_cm": per["grasp"][1], "robot_psnr": robot_psnr}}
     return results
+
+
+#: a lost cube (no blob found) counts as this error where errors are compared or plotted
+LOST_CM = 30.0
+
+
+def paired_effect(row: list[float], full: list[float], *, draws: int = 4000, seed: int = 0) -> dict:
+    """How much worse ``row`` is than ``full`` on the same trajectories: the median of the
+    per-trajectory differences (a lost cube counted at ``LOST_CM``), a bootstrap 95% interval of
+    that median over trajectories, and on how many trajectories ``row`` is worse."""
+    a, b = (np.where(np.isinf(x), LOST_CM, np.asarray(x, float)) for x in (row, full))
+    d = (a - b)[~np.isnan(a - b)]
+    if not len(d):
+        return {"median": float("nan"), "low": float("nan"), "high": float("nan"), "worse": 0, "n": 0}
+    boot = np.median(np.random.default_rng(seed).choice(d, (draws, len(d))), axis=1)
+    low, high = np.percentile(boot, [2.5, 97.5])
+    return {"median": float(np.median(d)), "low": float(low), "high": float(high), "worse": int((d > 0).sum()),
+            "n": int(len(d))}
+
+
+def input_effects(results: dict) -> list[str]:
+    """The report's table of what each input adds: every ablation and the shuffled render
+    against the full model, paired over the same trajectories."""
+    if "full" not in results:
+        return []
+    full = results["full"]["per"]
+    lines = ["## What each input adds", "",
+             "Each row against the full model on the same trajectories: the median of the per-trajectory "
+             f"differences in cube error (row minus full; a lost cube counted at {LOST_CM:g} cm), its bootstrap "
+             "95% interval, and on how many trajectories the row is worse. Above zero: the input the row lacks "
+             "moves the cube toward the truth.", "",
+             "| row | first frame: cm [95%] | worse on | grasp: cm [95%] | worse on | robot PSNR, dB |",
+             "|---|---|---|---|---|---|"]
+    for name in ("no_render", "no_trajectory", "shuffled"):
+        if name not in results:
+            continue
+        per = results[name]["per"]
+        first, grasp = paired_effect(per["first_cm"], full["first_cm"]), paired_effect(per["grasp_cm"], full["grasp_cm"])
+        psnr = float(np.mean(per["robot_psnr"]) - np.mean(full["robot_psnr"]))
+        lines.append(f"| {LABELS[name]} | {first['median']:+.1f} [{first['low']:+.1f}, {first['high']:+.1f}] | "
+                     f"{first['worse']} of {first['n']} | {grasp['median']:+.1f} [{grasp['low']:+.1f}, "
+                     f"{grasp['high']:+.1f}] | {grasp['worse']} of {grasp['n']} | {psnr:+.1f} |")
+    return lines + [""]
 
 
 def detector_check(evaluated: list[dict]) -> dict:
@@ -453,9 +500,9 @@ def plots(out: Path, results: dict, trained: dict) -> None:
         padded = np.full((len(r["curves"]), max(len(c) for c in r["curves"])), np.nan)
         for i, curve in enumerate(r["curves"]):
             padded[i, :len(curve)] = curve
-        median = np.nanmedian(np.where(np.isinf(padded), 30.0, padded), axis=0)
+        median = np.nanmedian(np.where(np.isinf(padded), LOST_CM, padded), axis=0)
         errors[name] = (np.arange(len(median)), median)
-    line_plot(out / "error_by_frame.png", errors, "frame (5 fps)", "median cube error, cm (lost = 30)")
+    line_plot(out / "error_by_frame.png", errors, "frame (5 fps)", f"median cube error, cm (lost = {LOST_CM:g})")
     losses = {}
     for row, t in trained.items():
         loss = np.asarray(t["loss"])
@@ -498,7 +545,8 @@ def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, exp
               f"({detector['p95_px']:.2f} px p95), IoU {detector['median_iou']:.2f} median.", "", "## Goals", ""]
     if {"full", "seed_video", "still_first_frame"} <= set(results):
         lines += [f"- {'met' if ok else 'MISSED'}: {text} ({value})" for text, ok, value in goals(results)]
-    lines += ["", "## Training", "", "| row | steps | wall time | final loss (mean of last 100) | x0 error / noise at "
+    lines += ["", *input_effects(results)]
+    lines += ["## Training", "", "| row | steps | wall time | final loss (mean of last 100) | x0 error / noise at "
               "sigma " + ", ".join(map(str, SIGMAS)) + " |", "|---|---|---|---|---|"]
     for row, t in trained.items():
         by_sigma = ", ".join(f"{v:.2g}" for v in t.get("by_sigma", {}).values())

@@ -46,9 +46,28 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
     assert results["detector"]["found"] > 0.9 and results["detector"]["median_px"] < 1.0
     report = (out / "report.md").read_text()
     assert "| full model (render + trajectory + text) |" in report and "## Goals" in report
+    # the ablations against the full model, trajectory by trajectory
+    assert "## What each input adds" in report and "| trained without trajectory tokens |" in report
+    assert all(len(rows[name]["per"]["grasp_cm"]) == len(rows["full"]["curves"]) for name in rows)
     for picture in ("loss.png", "error_by_frame.png", "sheet_full.png", "sheet_shuffled.png"):
         assert (out / picture).stat().st_size > 1000, picture
     # a second sitting finds every stage done: nothing is recorded, trained or generated again
     again = _run(out)
     assert again.returncode == 0, again.stderr[-2000:]
     assert "anchordream train" not in again.stdout and "anchordream-robosuite-record" not in again.stdout
+
+
+def test_a_paired_comparison_gives_the_shift_between_rows_and_counts_a_lost_cube_at_30_cm():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("validity_benchmark", SCRIPT)
+    validity = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(validity)
+    full = [1.0, 2.0, 3.0, 4.0, 5.0]
+    moved = validity.paired_effect([x + 2.5 for x in full], full)      # every trajectory 2.5 cm worse
+    assert moved == {"median": 2.5, "low": 2.5, "high": 2.5, "worse": 5, "n": 5}
+    same = validity.paired_effect(full, full)
+    assert (same["median"], same["worse"]) == (0.0, 0)
+    lost = validity.paired_effect([float("inf")] * 5, full)             # lost everywhere: 30 cm each
+    assert lost["median"] == 27.0 and lost["worse"] == 5
+    assert validity.paired_effect([float("nan")], [1.0])["n"] == 0
