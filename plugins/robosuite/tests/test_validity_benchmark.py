@@ -25,8 +25,8 @@ pytestmark = pytest.mark.xdist_group("validity")
 SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "validity.py"
 
 
-def _run(out: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(SCRIPT), "--reduced", "--out", str(out)], capture_output=True,
+def _run(out: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(SCRIPT), "--reduced", "--out", str(out), *args], capture_output=True,
                           text=True, timeout=900, env={**os.environ, "ANCHORDREAM_PROGRESS": "0"})
 
 
@@ -36,8 +36,8 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     results = json.loads((out / "results.json").read_text())
     rows = results["results"]
-    assert set(rows) == {"full", "no_render", "no_trajectory", "shuffled", "seed_video", "still_first_frame",
-                         "mean_frame", "truth"}
+    assert set(rows) == {"full", "no_render", "no_trajectory", "shuffled", "shuffled_trajectory", "seed_video",
+                         "still_first_frame", "mean_frame", "truth"}
     truth = rows["truth"]
     assert max(truth["first_px"], truth["grasp_px"], truth["end_px"]) < 1.5 and truth["found"] > 0.9
     assert truth["robot_psnr"] == truth["frame_psnr"] == 99   # identical frames (inf, reported as 99)
@@ -55,6 +55,13 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
     again = _run(out)
     assert again.returncode == 0, again.stderr[-2000:]
     assert "anchordream train" not in again.stdout and "anchordream-robosuite-record" not in again.stdout
+    # a model trained elsewhere measured as the full row: nothing trained for it, its videos kept apart
+    given = _run(out, "--rows", "full", "--full-model", str(out / "models" / "full" / "train" / "model"))
+    assert given.returncode == 0, given.stdout[-2000:] + given.stderr[-2000:]
+    assert "anchordream train" not in given.stdout and "given:" in (out / "report.md").read_text()
+    assert len(list((out / "generated").glob("shuffled_trajectory-given-*/*.safetensors"))) == len(rows["full"]["curves"])
+    missing = _run(out, "--rows", "full", "--full-model", str(tmp_path / "nowhere"))
+    assert missing.returncode != 0 and "--full-model" in missing.stderr and "Traceback" not in missing.stderr
 
 
 def test_a_paired_comparison_gives_the_shift_between_rows_and_counts_a_lost_cube_at_30_cm():
