@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from anchordream import atomic
-from anchordream.progress import progress_enabled
+from anchordream.progress import ProgressLines, progress_enabled, progress_wanted
 
 
 def write_loss_log(trainer) -> None:
@@ -42,11 +42,13 @@ def plot_losses(losses: list[float], path: Path) -> Path:
 
 
 class LossProgress:
-    """A progress bar showing the latest loss; silent when progress output is off (or not ``show``:
-    the processes other than the main one of a data parallel run)."""
+    """Training progress with the latest loss: a live bar on a terminal, a plain line now and then
+    in a log file (``anchordream.progress``); silent when progress is off, or not ``show`` (the
+    processes other than the main one of a data parallel run)."""
 
     def __init__(self, total: int, done: int, show: bool = True):
-        self.total, self.done, self.show, self.progress = total, done, show, None
+        self.total, self.done, self.show, self.progress, self.lines = total, done, show, None, None
+        self.loss = float("nan")
 
     def __enter__(self) -> LossProgress:
         if self.show and progress_enabled():
@@ -58,12 +60,19 @@ class LossProgress:
                                      console=Console(stderr=True))
             self.progress.start()
             self.task = self.progress.add_task("training", total=self.total, completed=self.done, loss="-")
+        elif self.show and progress_wanted():
+            self.lines = ProgressLines("training", self.total, done=self.done)
         return self
 
     def advance(self, loss: float) -> None:
+        self.loss = loss
         if self.progress is not None:
             self.progress.update(self.task, advance=1, loss=f"{loss:.4f}")
+        elif self.lines is not None:
+            self.lines.advance(1, note=f", loss {loss:.4f}")
 
     def __exit__(self, *exc) -> None:
         if self.progress is not None:
             self.progress.stop()
+        elif self.lines is not None:
+            self.lines.close(note=f", last loss {self.loss:.4f}")
