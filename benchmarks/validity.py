@@ -395,15 +395,19 @@ LOST_CM = 30.0
 def paired_effect(row: list[float], full: list[float], *, draws: int = 4000, seed: int = 0) -> dict:
     """How much worse ``row`` is than ``full`` on the same trajectories: the median of the
     per-trajectory differences (a lost cube counted at ``LOST_CM``), a bootstrap 95% interval of
-    that median over trajectories, and on how many trajectories ``row`` is worse."""
+    that median over trajectories, and on how many trajectories ``row`` is worse; ``found``: the
+    median difference where both rows show a cube (no lost one counted), and on how many."""
+    raw = np.asarray(row, float) - np.asarray(full, float)
+    both = raw[np.isfinite(raw)]
+    found = {"found_median": float(np.median(both)) if len(both) else float("nan"), "found_n": int(len(both))}
     a, b = (np.where(np.isinf(x), LOST_CM, np.asarray(x, float)) for x in (row, full))
     d = (a - b)[~np.isnan(a - b)]
     if not len(d):
-        return {"median": float("nan"), "low": float("nan"), "high": float("nan"), "worse": 0, "n": 0}
+        return {"median": float("nan"), "low": float("nan"), "high": float("nan"), "worse": 0, "n": 0, **found}
     boot = np.median(np.random.default_rng(seed).choice(d, (draws, len(d))), axis=1)
     low, high = np.percentile(boot, [2.5, 97.5])
     return {"median": float(np.median(d)), "low": float(low), "high": float(high), "worse": int((d > 0).sum()),
-            "n": int(len(d))}
+            "n": int(len(d)), **found}
 
 
 def input_effects(results: dict) -> list[str]:
@@ -415,10 +419,12 @@ def input_effects(results: dict) -> list[str]:
     lines = ["## What each input adds", "",
              "Each row against the full model on the same trajectories: the median of the per-trajectory "
              f"differences in cube error (row minus full; a lost cube counted at {LOST_CM:g} cm), its bootstrap "
-             "95% interval, and on how many trajectories the row is worse. Above zero: the input the row lacks "
-             "moves the cube toward the truth.", "",
-             "| row | first frame: cm [95%] | worse on | grasp: cm [95%] | worse on | robot PSNR, dB |",
-             "|---|---|---|---|---|---|"]
+             "95% interval, and on how many trajectories the row is worse; then the median difference over the "
+             "trajectories where both show a cube. Above zero: the input the row lacks moves the cube toward "
+             "the truth.", "",
+             "| row | first frame: cm [95%] | worse on | both found | grasp: cm [95%] | worse on | both found "
+             "| robot PSNR, dB |",
+             "|---|---|---|---|---|---|---|---|"]
     for name in ("no_render", "no_trajectory", "shuffled", "shuffled_trajectory"):
         if name not in results:
             continue
@@ -426,8 +432,9 @@ def input_effects(results: dict) -> list[str]:
         first, grasp = paired_effect(per["first_cm"], full["first_cm"]), paired_effect(per["grasp_cm"], full["grasp_cm"])
         psnr = float(np.mean(per["robot_psnr"]) - np.mean(full["robot_psnr"]))
         lines.append(f"| {LABELS[name]} | {first['median']:+.1f} [{first['low']:+.1f}, {first['high']:+.1f}] | "
-                     f"{first['worse']} of {first['n']} | {grasp['median']:+.1f} [{grasp['low']:+.1f}, "
-                     f"{grasp['high']:+.1f}] | {grasp['worse']} of {grasp['n']} | {psnr:+.1f} |")
+                     f"{first['worse']} of {first['n']} | {first['found_median']:+.1f} ({first['found_n']}) | "
+                     f"{grasp['median']:+.1f} [{grasp['low']:+.1f}, {grasp['high']:+.1f}] | {grasp['worse']} of "
+                     f"{grasp['n']} | {grasp['found_median']:+.1f} ({grasp['found_n']}) | {psnr:+.1f} |")
     return lines + [""]
 
 
@@ -538,7 +545,10 @@ def plots(out: Path, results: dict, trained: dict) -> None:
         loss = np.asarray(t["loss"])
         k = max(1, len(loss) // 100)
         losses[row] = (np.arange(len(loss))[k - 1:] + 1, np.convolve(loss, np.ones(k) / k, mode="valid"))
-    line_plot(out / "loss.png", losses, "step", "training loss (running mean)")
+    if losses:
+        line_plot(out / "loss.png", losses, "step", "training loss (running mean)")
+    else:
+        (out / "loss.png").unlink(missing_ok=True)
 
 
 def model_line(c: dict) -> str:
@@ -589,7 +599,8 @@ def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, exp
     lines += ["", "x0 error / noise: the trained model's x0 estimate from training latents noised to sigma, its mean "
               "squared error over sigma^2 (the noisy input's own); below 1 the model denoises at that level."]
     lines += ["", "Stage times this sitting (s): " + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()), "",
-              "![loss](loss.png) ![error by frame](error_by_frame.png)", ""]
+              " ".join(f"![{name}]({name}.png)".replace("error_by_frame]", "error by frame]")
+                       for name in ("loss", "error_by_frame") if (out / f"{name}.png").is_file()), ""]
     lines += [f"![{name}](sheet_{name}.png)" for name in results if (out / f"sheet_{name}.png").is_file()]
     text = "\n".join(lines) + "\n"
     (out / "report.md").write_text(text)

@@ -72,9 +72,11 @@ def test_a_paired_comparison_gives_the_shift_between_rows_and_counts_a_lost_cube
     spec.loader.exec_module(validity)
     full = [1.0, 2.0, 3.0, 4.0, 5.0]
     moved = validity.paired_effect([x + 2.5 for x in full], full)      # every trajectory 2.5 cm worse
-    assert moved == {"median": 2.5, "low": 2.5, "high": 2.5, "worse": 5, "n": 5}
+    assert moved == {"median": 2.5, "low": 2.5, "high": 2.5, "worse": 5, "n": 5, "found_median": 2.5, "found_n": 5}
     same = validity.paired_effect(full, full)
     assert (same["median"], same["worse"]) == (0.0, 0)
     lost = validity.paired_effect([float("inf")] * 5, full)             # lost everywhere: 30 cm each
-    assert lost["median"] == 27.0 and lost["worse"] == 5
+    assert lost["median"] == 27.0 and lost["worse"] == 5 and lost["found_n"] == 0
+    partly = validity.paired_effect([1.0, float("inf"), 9.0], [2.0, 3.0, 4.0])   # found on two: -1 and +5
+    assert (partly["found_median"], partly["found_n"]) == (2.0, 2)
     assert validity.paired_effect([float("nan")], [1.0])["n"] == 0
