@@ -183,7 +183,8 @@ def given_model(path: Path) -> dict:
     if not weights.is_file():
         raise SystemExit(f"--full-model {path}: no transformer/diffusion_pytorch_model.safetensors there; give a "
                          "diffusers model folder (e.g. a run's models/full/train/model)")
-    digest = hashlib.sha256(weights.read_bytes()).hexdigest()[:12]
+    with open(weights, "rb") as f:   # streamed: a full-size transformer is gigabytes
+        digest = hashlib.file_digest(f, "sha256").hexdigest()[:12]
     return {"model": path, "steps": None, "loss": [], "seconds": 0.0, "given": digest}
 
 
@@ -599,8 +600,8 @@ def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, exp
     lines += ["", "x0 error / noise: the trained model's x0 estimate from training latents noised to sigma, its mean "
               "squared error over sigma^2 (the noisy input's own); below 1 the model denoises at that level."]
     lines += ["", "Stage times this sitting (s): " + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()), "",
-              " ".join(f"![{name}]({name}.png)".replace("error_by_frame]", "error by frame]")
-                       for name in ("loss", "error_by_frame") if (out / f"{name}.png").is_file()), ""]
+              " ".join(f"![{alt}]({name}.png)" for name, alt in (("loss", "loss"), ("error_by_frame", "error by frame"))
+                       if (out / f"{name}.png").is_file()), ""]
     lines += [f"![{name}](sheet_{name}.png)" for name in results if (out / f"sheet_{name}.png").is_file()]
     text = "\n".join(lines) + "\n"
     (out / "report.md").write_text(text)
@@ -636,6 +637,8 @@ def main(argv=None) -> int:
                              "committed Lift demo model); its x0 check is skipped (its autoencoder is not this run's)")
     parser.add_argument("--reduced", action="store_true", help="the test suite's plumbing check (numbers mean nothing)")
     args = parser.parse_args(argv)
+    if args.full_model and "full" not in args.rows:
+        parser.error("--full-model is measured as the full row; add full to --rows")
     from anchordream.trajectory import load_trajectories
 
     c = config(args)
