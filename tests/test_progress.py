@@ -56,6 +56,7 @@ def test_short_work_prints_nothing_and_no_total_prints_a_count():
 
 
 def test_progress_bar_writes_lines_to_a_log_and_nothing_when_off(monkeypatch, capsys):
+    monkeypatch.delenv("ANCHORDREAM_PROGRESS", raising=False)   # CI runs with it 0
     monkeypatch.setenv("ANCHORDREAM_PROGRESS_EVERY", "0")
     with progress.progress_bar("rendering", 2) as advance:   # pytest's stderr is not a terminal
         advance()

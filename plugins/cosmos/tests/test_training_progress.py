@@ -8,6 +8,7 @@ def test_training_progress_in_a_log_file_is_plain_lines_with_the_loss(monkeypatc
     with the step, the time left and the latest loss, and a last one when it ends."""
     from anchordream_cosmos.training.loss_log import LossProgress
 
+    monkeypatch.delenv("ANCHORDREAM_PROGRESS", raising=False)   # CI runs with it 0
     monkeypatch.setenv("ANCHORDREAM_PROGRESS_EVERY", "0")
     with LossProgress(total=4, done=1) as progress:      # resumed at step 1
         for loss in (0.5, 0.25, 0.125):
