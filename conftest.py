@@ -35,19 +35,38 @@ if "PYTEST_XDIST_WORKER_COUNT" in os.environ:
 
 
 #: test folders whose modules are one unit of work: robosuite's share one session recording;
-#: Ray's run long (a local Ray each), and xdist starts the units with the most tests first
+#: Ray's run long (a local Ray each)
 GROUPED = {"plugins/robosuite/tests/": "robosuite", "plugins/ray/tests/": "ray"}
+#: the units that run for minutes (seconds of test time, ``--durations=0`` on the 2-core machine,
+#: 2026-12-23), started first, longest first. xdist's own order (the units with the most tests
+#: first) started the one-test benchmark units last, and one worker then ran the validity
+#: benchmark alone for 6 minutes at the end while the other idled (1754 s for 1329 s of work a
+#: worker). A unit not named here is short and goes after these in collection order.
+LONG_UNITS = {"robosuite": 425, "policy": 412, "validity": 383, "ray": 276}
+
+
+def pytest_configure(config):
+    """Keep the order :func:`pytest_collection_modifyitems` gives the units (see ``LONG_UNITS``)."""
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
 
 
 @pytest.hookimpl(trylast=True)
 def pytest_collection_modifyitems(items):
     """Under ``--dist loadgroup`` (make test) a test module, or a folder of ``GROUPED``, is one
-    unit of work, so its fixtures are built once; a test already in an ``xdist_group`` stays there."""
+    unit of work, so its fixtures are built once; a test already in an ``xdist_group`` stays there.
+    The units of ``LONG_UNITS`` come first."""
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
             module = item.nodeid.split("::")[0]
             group = next((name for folder, name in GROUPED.items() if module.startswith(folder)), module)
             item.add_marker(pytest.mark.xdist_group(group))
+    items.sort(key=lambda item: -LONG_UNITS.get(_unit(item), 0))   # stable: the rest keep their order
+
+
+def _unit(item) -> str:
+    marker = item.get_closest_marker("xdist_group")
+    return marker.args[0] if marker.args else marker.kwargs.get("name", "")
 
 
 @pytest.hookimpl(wrapper=True)
