@@ -91,7 +91,9 @@ def config(args) -> dict:
     return {"seeds": args.seeds, "per_seed": args.per_seed, "truth_per_seed": args.truth_per_seed, "size": 96, "every": 4, "evaluate": args.evaluate,
             "steps": args.steps, "batch": args.batch, "window": args.window, "denoise": args.denoise,
             "model": ["--layers", str(args.layers), "--heads", str(args.heads), "--head-dim", str(args.head_dim),
-                      "--transformer-patch", str(args.transformer_patch), "--temporal-patch", str(args.temporal_patch)],
+                      "--transformer-patch", str(args.transformer_patch), "--temporal-patch", str(args.temporal_patch),
+                      "--trajectory-features", args.trajectory_features,
+                      *(["--raw-trajectory-features"] if args.raw_trajectory_features else [])],
             "checkpoint_every": 100, "object_weight": args.object_weight}
 
 
@@ -552,15 +554,27 @@ def plots(out: Path, results: dict, trained: dict) -> None:
         (out / "loss.png").unlink(missing_ok=True)
 
 
-def model_line(c: dict) -> str:
-    """The trained model's size and objective, from the run's ``anchordream-cosmos-init`` flags."""
-    flags = dict(zip(c["model"][::2], c["model"][1::2]))
+def model_line(c: dict, out: Path) -> str:
+    """The trained model's size and objective, from the run's ``anchordream-cosmos-init`` flags,
+    and its trajectory tokens' features from the full row's model as built (a resumed run keeps
+    the folder an earlier version made)."""
+    flags, given = {}, iter(c["model"])
+    for flag in given:
+        flags[flag] = True if flag == "--raw-trajectory-features" else next(given)
     width = int(flags["--heads"]) * int(flags["--head-dim"])
     patch = f"{flags.get('--temporal-patch', '1')}x{flags['--transformer-patch']}x{flags['--transformer-patch']}"
     weight = c.get("object_weight") or 0
-    return (f"{flags['--layers']} blocks of width {width}, transformer patch {patch} (frames x latent pixels), "
+    line = (f"{flags['--layers']} blocks of width {width}, transformer patch {patch} (frames x latent pixels), "
             + (f"object weight {weight:g} (the objects' latent positions weigh {1 + weight:g})" if weight
                else "Cosmos' loss unweighted"))
+    built = out / "models" / "full" / "init" / "transformer" / "config.json"
+    if built.is_file():
+        from anchordream_cosmos.trajectory_embedder import feature_mode
+
+        config = json.loads(built.read_text())
+        line += (f", trajectory tokens of {feature_mode(config['trajectory_feature_dim'])} features, "
+                 + ("standardised" if config.get("trajectory_feature_shift") else "raw"))
+    return line
 
 
 def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, expansion: dict, timings: dict) -> str:
@@ -568,7 +582,7 @@ def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, exp
              f"{c['seeds']} seeds (cube within +-10 cm), {expansion['accepted']} expanded trajectories at +-10 cm "
              f"(held out), {len(results['full']['curves']) if 'full' in results else 0} of them generated per row; "
              f"agentview {c['size']}x{c['size']} at 5 fps, windows of {c['window']} frames, {c['denoise']} denoising "
-             "steps, guidance 1.", "", f"Model: {model_line(c)}.", "",
+             "steps, guidance 1.", "", f"Model: {model_line(c, out)}.", "",
              "| row | first frame px / cm | grasp px / cm | end px / cm | cube found | robot PSNR (mask) | frame PSNR |",
              "|---|---|---|---|---|---|---|"]
     for name in TABLE:
@@ -625,6 +639,12 @@ def main(argv=None) -> int:
                              "for as many tokens as 12 frames at 1)")
     parser.add_argument("--object-weight", type=float, default=0.0,
                         help="train.params.object_weight: the objects' latent positions weigh 1 + this in the loss")
+    parser.add_argument("--trajectory-features", default="rotation_6d",
+                        choices=("opening", "finger_joints", "rotation_6d"),
+                        help="what the trajectory tokens are made of (anchordream-cosmos-init's flag; the committed "
+                             "Lift model's: opening, with --raw-trajectory-features)")
+    parser.add_argument("--raw-trajectory-features", action="store_true",
+                        help="trajectory features not standardised by the seeds' mean and spread")
     parser.add_argument("--denoise", type=int, default=20, help="denoising steps per window")
     parser.add_argument("--window", type=int, default=17,
                         help="frames a training sample and a generated window hold (17: 3.4 s at 5 fps)")

@@ -74,7 +74,7 @@ class TrainingPairs:
     reads afresh, so nothing stays in memory between passes.
     """
 
-    def __init__(self, run):
+    def __init__(self, run, feature_mode: str = "opening"):
         m = run.manifest
         self.run = run
         seeds, cleaning = read_seeds_report(run)
@@ -87,7 +87,8 @@ class TrainingPairs:
         fps = sorted({t.fps for t in seeds})
         if len(fps) > 1:
             raise AnchorDreamError(f"seed episodes have different frame rates {fps}; train on one rate")
-        self.summaries = [EpisodeSummary(t.id, len(t), trajectory_features(t, run.embodiment), run.prompt(t), t.fps)
+        self.summaries = [EpisodeSummary(t.id, len(t), trajectory_features(t, run.embodiment, mode=feature_mode),
+                                        run.prompt(t), t.fps)
                           for t in seeds]
         # the reader's checks of the camera mapping, before a trainer does (or writes) anything
         self.reader.read_videos(m.seed.path, self._episodes[:1], cameras=[c.name for c in run.cameras])
@@ -132,6 +133,7 @@ class TrainingPairs:
         return TrainingEpisode(traj.id, tiled, render, summary.features, summary.prompt, traj.fps, mask)
 
 
-def training_pairs(run) -> TrainingPairs:
-    """Every seed episode of ``run`` as a (real, render) pair, tiled alike, read as it is reached."""
-    return TrainingPairs(run)
+def training_pairs(run, feature_mode: str = "opening") -> TrainingPairs:
+    """Every seed episode of ``run`` as a (real, render) pair, tiled alike, read as it is reached;
+    its trajectory features in ``feature_mode`` (``generation.features``: the model's)."""
+    return TrainingPairs(run, feature_mode)

@@ -7,6 +7,11 @@ is printed for each kind, since it bounds what any model on its latents can draw
 (:func:`~.scratch.build_scratch_model`) is written atomically; the manifest's ``backbone.model``
 may already name it (its files are not checked here), so one manifest serves this command,
 ``anchordream train`` (``train.params.mode: full``) and generation.
+
+The trajectory embedder takes ``--trajectory-features`` (default ``rotation_6d``: continuous in
+a top-down grasp, where a quaternion flips sign; ``anchordream.generation.features``),
+standardised by the seeds' own mean and spread per feature (``trajectory_embedder``:
+``standardisation``), unless ``--raw-trajectory-features``.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from anchordream.errors import AnchorDreamError
+from anchordream.generation.features import FEATURE_MODES
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -43,6 +49,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-trajectory", action="store_true",
                         help="no trajectory embedder (the 'no trajectory tokens' ablation)")
     parser.add_argument("--trajectory-length", type=_positive, default=64, help="trajectory tokens")
+    parser.add_argument("--trajectory-features", choices=sorted(FEATURE_MODES), default="rotation_6d",
+                        help="per-step features the trajectory tokens are made of")
+    parser.add_argument("--raw-trajectory-features", action="store_true",
+                        help="feed the features as they are (metres, unit rotations), not standardised by the "
+                             "seeds' mean and spread")
     parser.add_argument("--max-frames", type=_positive, default=2000,
                         help="real frames (and as many render frames) the autoencoder is fitted to")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the weights and the patch sample")
@@ -64,6 +75,7 @@ def init_model(args: argparse.Namespace) -> str:
 
     from .patch_autoencoder import check_sizes, fit_patch_autoencoder, reconstruction_psnr
     from .scratch import build_scratch_model
+    from .trajectory_embedder import standardisation
 
     if args.out.exists():
         raise AnchorDreamError(f"{args.out} exists; give a new folder for the model")
@@ -71,21 +83,24 @@ def init_model(args: argparse.Namespace) -> str:
     manifest = load_manifest(args.manifest, check_files=False)   # backbone.model may be OUT, not yet made
     if not manifest.seed.path.exists():
         raise AnchorDreamError(f"{args.manifest}: seed.path {manifest.seed.path} not found; give the seed dataset")
-    pairs = training_pairs(RunContext.from_manifest(manifest))
+    pairs = training_pairs(RunContext.from_manifest(manifest), args.trajectory_features)
     real, render = _subsample(pairs, args.max_frames)
     autoencoder = fit_patch_autoencoder([real, render], patch_size=args.patch_size, z_dim=args.z_dim,
                                         seed=args.seed, scale=args.latent_scale)
     psnr = {kind: reconstruction_psnr(autoencoder, frames) for kind, frames in (("real", real), ("render", render))}
     patch = (args.temporal_patch, args.transformer_patch, args.transformer_patch)
+    stats = None if args.raw_trajectory_features else standardisation([s.features for s in pairs.summaries])
     build_scratch_model(args.out, autoencoder, layers=args.layers, heads=args.heads, head_dim=args.head_dim,
                         patch=patch, anchored=not args.no_render,
-                        trajectory_length=0 if args.no_trajectory else args.trajectory_length, seed=args.seed)
+                        trajectory_length=0 if args.no_trajectory else args.trajectory_length,
+                        trajectory_features=args.trajectory_features, standardisation=stats, seed=args.seed)
     width = args.heads * args.head_dim
     return (f"autoencoder: {args.patch_size}x{args.patch_size} patches -> {args.z_dim} channels, PSNR "
             f"{psnr['real']:.1f} dB on {len(real)} real frames, {psnr['render']:.1f} dB on {len(render)} render "
             f"frames\nmodel: {args.layers} blocks of width {width}, transformer patch {'x'.join(map(str, patch))}, "
             f"{'no render' if args.no_render else 'anchored on the render'}, "
-            f"{'no trajectory tokens' if args.no_trajectory else f'{args.trajectory_length} trajectory tokens'} "
+            f"{'no trajectory tokens' if args.no_trajectory else f'{args.trajectory_length} trajectory tokens'}"
+            f"{'' if args.no_trajectory else f' of {args.trajectory_features} features' + ('' if stats else ' (raw)')} "
             f"-> {args.out}\nnext: backbone.model: {args.out}, train.params.mode: full, then anchordream train")
 
 

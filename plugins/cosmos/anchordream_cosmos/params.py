@@ -38,9 +38,10 @@ class CosmosParams(BaseModel):
         "copy", description="new render-channel weights when the folder holds a stock transformer")
     trajectory_length: int = Field(512, ge=0, description="trajectory tokens when expanding a stock model")
     use_trajectory: bool = Field(True, description="append trajectory tokens to the text tokens")
-    trajectory_features: Literal["auto", "opening", "finger_joints"] = Field(
+    trajectory_features: Literal["auto", "opening", "finger_joints", "rotation_6d"] = Field(
         "auto", description="per-step trajectory features: opening (pose + gripper opening 0..1), "
-        "finger_joints (pose + the two finger joint positions: the released AnchorDream RoboCasa model's); "
+        "finger_joints (pose + the two finger joint positions: the released AnchorDream RoboCasa model's), "
+        "rotation_6d (position, the rotation's first two columns, opening: what anchordream-cosmos-init builds); "
         "auto: the adapter's, else the model's")
     trajectory_padding: Literal["auto", "zero", "bias"] = Field(
         "auto", description="padded trajectory tokens: zero, or bias (padded rows through the linear layer, "

@@ -39,18 +39,26 @@ ROPE_SCALE = (1.0, 1.0, 1.0)
 
 def build_scratch_model(folder: str | Path, autoencoder: PatchAutoencoder, *, layers: int = 6, heads: int = 4,
                         head_dim: int = 32, mlp_ratio: float = 4.0, patch: tuple[int, int, int] = (1, 2, 2),
-                        anchored: bool = True, trajectory_length: int = 64, seed: int = 0) -> Path:
-    """Write a complete model folder around ``autoencoder`` (atomically) and return it."""
+                        anchored: bool = True, trajectory_length: int = 64, trajectory_features: str = "opening",
+                        standardisation: tuple[list[float], list[float]] | None = None, seed: int = 0) -> Path:
+    """Write a complete model folder around ``autoencoder`` (atomically) and return it; its
+    trajectory embedder takes ``trajectory_features`` (a mode of ``generation.features``),
+    standardised by ``(shift, scale)`` if given (``trajectory_embedder.standardisation``)."""
     import torch
     from diffusers import FlowMatchEulerDiscreteScheduler
     from transformers import T5Config, T5EncoderModel
 
     from .loading import save_components
+    from .trajectory_embedder import FEATURE_DIMS
     from .transformer import AnchoredCosmosTransformer3DModel
 
     if min(layers, heads, head_dim) < 1 or len(patch) != 3 or min(patch) < 1 or trajectory_length < 0:
         raise AnchorDreamError(f"layers {layers}, heads {heads}, head_dim {head_dim} and patch {list(patch)} must "
                                f"be positive (patch: 3 sides) and trajectory_length {trajectory_length} at least 0")
+    if trajectory_features not in FEATURE_DIMS:
+        raise AnchorDreamError(f"unknown trajectory feature mode {trajectory_features!r}; use one of "
+                               f"{sorted(FEATURE_DIMS)}")
+    shift, scale = standardisation if standardisation is not None else (None, None)
     z_dim = autoencoder.config.z_dim
     anchor = z_dim if anchored else 0
     width = heads * head_dim
@@ -62,6 +70,7 @@ def build_scratch_model(folder: str | Path, autoencoder: PatchAutoencoder, *, la
         num_layers=layers, mlp_ratio=mlp_ratio, text_embed_dim=TINY_T5["d_model"],
         adaln_lora_dim=max(1, width // 8),   # the 2B's ratio (256 of 2048)
         patch_size=tuple(patch), rope_scale=ROPE_SCALE, anchor_channels=anchor, anchor_init="random",
-        trajectory_length=trajectory_length).eval()
+        trajectory_length=trajectory_length, trajectory_feature_dim=FEATURE_DIMS[trajectory_features],
+        trajectory_feature_shift=shift, trajectory_feature_scale=scale).eval()
     return save_components({"text_encoder": text_encoder, "tokenizer": tokenizer, "transformer": transformer,
                             "vae": autoencoder, "scheduler": FlowMatchEulerDiscreteScheduler(**SCHEDULER)}, folder)

@@ -17,6 +17,15 @@ such a padding token: a model never trained with trajectory tokens sees only mor
 padding it was trained with, and the embedder added to a released checkpoint at load time
 is the same in every process.
 A zero weight still learns: its gradient is the features times the tokens' gradient.
+
+Standardised features (``shift``, ``scale``: one value per feature, the in-window flag's
+included): a real row enters the layer as ``(features - shift) / scale``, a padded row as zero,
+so padding means what it meant before. Raw features are metres and unit rotations around large
+offsets (the end effector sits near x = 0.55 m), and what tells one trajectory from another (the
+object's place, a few centimetres) is a small part of them; since a zero layer's gradient is the
+features times the tokens' gradient, it is that part which has to grow out of the offsets.
+``anchordream-cosmos-init`` sets them to the seeds' mean and spread for a model trained from
+scratch; a released checkpoint's embedder has none (raw features, as it was trained).
 """
 
 from __future__ import annotations
@@ -28,7 +37,7 @@ from diffusers.models.modeling_utils import ModelMixin
 from torch import nn
 
 from anchordream.errors import AnchorDreamError
-from anchordream.generation.features import FEATURE_MODES
+from anchordream.generation.features import FEATURE_MODES, QUATERNION_MODES
 
 PADDINGS = ("zero", "bias")
 #: a mode's features plus the in-window flag
@@ -39,10 +48,11 @@ FEATURE_DIM = FEATURE_DIMS["opening"]
 class TrajectoryEmbedder(ModelMixin, ConfigMixin):
     @register_to_config
     def __init__(self, feature_dim: int = FEATURE_DIM, length: int = 512, embed_dim: int = 1024,
-                 padding: str = "zero"):
+                 padding: str = "zero", shift: list[float] | None = None, scale: list[float] | None = None):
         super().__init__()
         if padding not in PADDINGS:
             raise AnchorDreamError(f"trajectory padding must be one of {PADDINGS}, got {padding!r}")
+        check_standardisation(feature_dim, shift, scale)
         self.proj = nn.Linear(feature_dim, embed_dim)
         nn.init.zeros_(self.proj.weight)
         nn.init.zeros_(self.proj.bias)
@@ -54,10 +64,35 @@ class TrajectoryEmbedder(ModelMixin, ConfigMixin):
 
     def forward(self, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """``features`` (B, L, feature_dim), ``mask`` (B, L) -> tokens (B, L, embed_dim)."""
-        tokens = self.proj(features.to(self.proj.weight.dtype))
+        features = features.to(self.proj.weight.dtype)
+        if self.config.shift is not None:
+            shift, scale = (torch.tensor(v, dtype=features.dtype, device=features.device)
+                            for v in (self.config.shift, self.config.scale))
+            features = (features - shift) / scale * mask.to(features.dtype).unsqueeze(-1)
+        tokens = self.proj(features)
         if self.config.padding == "bias":
             return tokens
         return tokens * mask.to(tokens.dtype).unsqueeze(-1)
+
+
+def check_standardisation(feature_dim: int, shift, scale) -> None:
+    """Both or neither, one value per feature, every scale positive."""
+    if (shift is None) != (scale is None):
+        raise AnchorDreamError("trajectory feature shift and scale go together; give both or neither")
+    if shift is not None and (len(shift) != feature_dim or len(scale) != feature_dim or min(scale) <= 0):
+        raise AnchorDreamError(f"trajectory feature shift and scale need {feature_dim} values each (scales "
+                               f"positive), got {len(shift)} and {len(scale)}")
+
+
+def standardisation(features: list[np.ndarray], floor: float = 0.05) -> tuple[list[float], list[float]]:
+    """``shift`` and ``scale`` for an embedder from per-episode features (T, D) without the
+    in-window flag: each column's mean and spread over every step, the spread at least ``floor``
+    (so a nearly constant column, a rotation entry that stays near 0, is not blown up into noise;
+    0.05 is 5 cm of position), then the flag's 0 and 1."""
+    steps = np.concatenate([np.asarray(f, np.float64) for f in features])
+    shift = steps.mean(0)
+    scale = np.maximum(steps.std(0), floor)
+    return [*map(float, shift), 0.0], [*map(float, scale), 1.0]
 
 
 def feature_mode(feature_dim: int) -> str:
@@ -72,13 +107,14 @@ def feature_mode(feature_dim: int) -> str:
 def set_embedder_mode(transformer, mode: str, padding: str) -> None:
     """Give ``transformer`` a trajectory embedder for ``mode`` features with ``padding``.
 
-    A change of feature width builds a new (zero) embedder, whose weights the caller then
-    loads; a change of padding alone keeps the weights."""
+    A change of feature width builds a new (zero, unstandardised) embedder, whose weights the
+    caller then loads; a change of padding alone keeps the weights."""
     embedder = transformer.trajectory_embedder
     if embedder.mode != mode:
         fresh = TrajectoryEmbedder(FEATURE_DIMS[mode], embedder.config.length, embedder.config.embed_dim, padding)
         transformer.trajectory_embedder = fresh.to(embedder.proj.weight.device, embedder.proj.weight.dtype)
-        transformer.register_to_config(trajectory_feature_dim=FEATURE_DIMS[mode])
+        transformer.register_to_config(trajectory_feature_dim=FEATURE_DIMS[mode], trajectory_feature_shift=None,
+                                       trajectory_feature_scale=None)
     else:
         embedder.register_to_config(padding=padding)
 
@@ -87,7 +123,8 @@ def fixed_length(features: np.ndarray, length: int) -> tuple[np.ndarray, np.ndar
     """Pad (with zeros, mask 0) or linearly resample ``features`` (T, D) to ``length`` rows.
 
     Resampling keeps the first and last step; the in-window flag (last column) is resampled
-    by nearest step so that it stays 0 or 1, and quaternions are renormalised.
+    by nearest step so that it stays 0 or 1, and the quaternions of a quaternion mode
+    (``features.QUATERNION_MODES``, known by the width) are renormalised.
     """
     features = np.asarray(features, dtype=np.float32)
     steps, dim = features.shape
@@ -101,6 +138,7 @@ def fixed_length(features: np.ndarray, length: int) -> tuple[np.ndarray, np.ndar
     grid = np.arange(steps)
     out = np.stack([np.interp(where, grid, features[:, d]) for d in range(dim)], axis=1)
     out[:, -1] = features[np.rint(where).astype(int), -1]
-    quat = out[:, 3:7]
-    out[:, 3:7] = quat / np.maximum(np.linalg.norm(quat, axis=1, keepdims=True), 1e-8)
+    if any(FEATURE_DIMS[m] == dim for m in QUATERNION_MODES):
+        quat = out[:, 3:7]
+        out[:, 3:7] = quat / np.maximum(np.linalg.norm(quat, axis=1, keepdims=True), 1e-8)
     return out.astype(np.float32), np.ones(length, np.float32)

@@ -7,7 +7,8 @@ zero (ControlNet style: the model starts out exactly as the pretrained one); a m
 from scratch (:mod:`.scratch`) keeps the constructor's random ones (``random``: a copy would
 tie the two inputs' random weights together, zero would make the render's start silent).
 ``anchor_init`` is stored in the config so a saved model says how it was made. Trajectory
-tokens from a :class:`TrajectoryEmbedder` are appended to the text tokens;
+tokens from a :class:`TrajectoryEmbedder` (its feature standardisation, if any, kept in this
+config as ``trajectory_feature_shift`` and ``_scale``) are appended to the text tokens;
 ``trajectory_length=0`` builds no embedder.
 
 Temporal positions are native by default: diffusers' ``CosmosRotaryPosEmbed`` stretches them
@@ -63,6 +64,8 @@ class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
         anchor_init: str = "copy",
         trajectory_length: int = 512,
         trajectory_feature_dim: int = FEATURE_DIM,
+        trajectory_feature_shift: list[float] | None = None,
+        trajectory_feature_scale: list[float] | None = None,
         rope_fps_modulation: bool = False,
         # the parent's options for Cosmos 2.5 / Transfer, accepted so configs round-trip;
         # from_stock refuses such models
@@ -95,9 +98,12 @@ class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
         self.register_to_config(anchor_channels=anchor_channels, anchor_init=anchor_init,
                                 trajectory_length=trajectory_length,
                                 trajectory_feature_dim=trajectory_feature_dim,
+                                trajectory_feature_shift=trajectory_feature_shift,
+                                trajectory_feature_scale=trajectory_feature_scale,
                                 rope_fps_modulation=rope_fps_modulation)
         self.trajectory_embedder = (
-            TrajectoryEmbedder(trajectory_feature_dim, trajectory_length, text_embed_dim)
+            TrajectoryEmbedder(trajectory_feature_dim, trajectory_length, text_embed_dim,
+                               shift=trajectory_feature_shift, scale=trajectory_feature_scale)
             if trajectory_length > 0 else None)
         self._init_anchor_weights()
         self._frames_per_token = 1   # set by forward for the timestep embedding (see the module's note)

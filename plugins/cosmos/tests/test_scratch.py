@@ -107,6 +107,14 @@ def autoencoder(pairs):
     return fit_patch_autoencoder([f for e in pairs for f in (e.real, e.render)])
 
 
+def training_pairs_of(manifest, mode: str):
+    from anchordream.config import load_manifest
+    from anchordream.stages import RunContext
+    from anchordream.stages.training_data import training_pairs
+
+    return training_pairs(RunContext.from_manifest(load_manifest(manifest, check_files=False)), mode)
+
+
 def trainer_for(model, output, episodes, steps: int, window: int = TRAIN_WINDOW, **params):
     """The full-mode trainer ``anchordream train`` builds, on episodes already read."""
     from anchordream_cosmos.backbone import CosmosBackbone
@@ -138,6 +146,14 @@ def test_init_then_train_full_then_generate_from_the_trained_folder(train_folder
     pipe = load_pipeline(train_folder / "scratch")
     assert isinstance(pipe.vae, PatchAutoencoder) and pipe.vae_scale_factor_temporal == 1
     assert pipe.transformer.config.anchor_init == "random" and pipe.transformer.config.anchor_channels == 16
+    # its tokens: continuous rotations, standardised by the seeds' own features
+    from anchordream_cosmos.trajectory_embedder import standardisation
+
+    assert pipe.transformer.trajectory_embedder.mode == "rotation_6d"
+    seeds = [e.features for e in training_pairs_of(manifest, "rotation_6d").summaries]
+    shift, scale = standardisation(seeds)
+    np.testing.assert_allclose(pipe.transformer.trajectory_embedder.config.shift, shift)
+    np.testing.assert_allclose(pipe.transformer.config.trajectory_feature_scale, scale)
 
     assert main(["train", str(manifest)]) == 0
     out = train_folder / "scratch_run"
@@ -150,6 +166,10 @@ def test_init_then_train_full_then_generate_from_the_trained_folder(train_folder
         return backbone.generate(render, "pick up the cube", make_trajectory(TRAIN_WINDOW),
                                  GenerationSettings(steps=2, guidance=1.0, window=TRAIN_WINDOW)).frames
 
+    # trained on the features its embedder takes, and saved with the same standardisation
+    trained_config = json.loads((out / "model" / "transformer" / "config.json").read_text())
+    assert trained_config["trajectory_feature_dim"] == 11
+    np.testing.assert_allclose(trained_config["trajectory_feature_shift"], shift)
     trained = generate(out / "model")
     assert trained.shape == (TRAIN_WINDOW, 32, 32, 3) and trained.dtype == np.uint8
     assert not np.array_equal(trained, generate(train_folder / "scratch"))

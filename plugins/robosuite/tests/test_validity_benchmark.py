@@ -46,6 +46,7 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
     assert results["detector"]["found"] > 0.9 and results["detector"]["median_px"] < 1.0
     report = (out / "report.md").read_text()
     assert "| full model (render + trajectory + text) |" in report and "## Goals" in report
+    assert "trajectory tokens of rotation_6d features, standardised" in report   # anchordream-cosmos-init's default
     # the ablations against the full model, trajectory by trajectory
     assert "## What each input adds" in report and "| trained without trajectory tokens |" in report
     assert all(len(rows[name]["per"]["grasp_cm"]) == len(rows["full"]["curves"]) for name in rows)

@@ -74,10 +74,13 @@ def build_trainer(run, *, restart: bool = False) -> CosmosTrainer:
         dtype="float32",
         anchor_init=train.anchor_init, trajectory_length=backbone_params.trajectory_length,
         use_trajectory=backbone_params.use_trajectory, max_sequence_length=backbone_params.max_sequence_length,
+        trajectory_features=backbone_params.trajectory_features, trajectory_padding=backbone_params.trajectory_padding,
         rope_fps_modulation=backbone_params.rope_fps_modulation,
         safety_checker="none",   # training generates no video: nothing to check
         text_cache=backbone_params.text_cache or train.output / "text_cache")
-    episodes = training_pairs(run)
+    # the features the model's embedder takes (a released RoboCasa model's are finger_joints)
+    embedder = backbone.transformer.trajectory_embedder
+    episodes = training_pairs(run, embedder.mode if embedder is not None else "opening")
     if not len(episodes):
         raise AnchorDreamError(f"the seed dataset {manifest.seed.path} has no episodes to train on")
     return CosmosTrainer(backbone, episodes, settings, train.output, accelerator=accelerator, restart=restart)
