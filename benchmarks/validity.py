@@ -58,6 +58,8 @@ TASK = "Lift"
 PROMPT = "lift the red cube"
 ROWS = ("full", "no_render", "no_trajectory")
 INIT_FLAGS = {"full": [], "no_render": ["--no-render"], "no_trajectory": ["--no-trajectory"]}
+#: the full model's test-time swaps (``--swaps``): which row each generates
+SWAPS = {"render": "shuffled", "tokens": "shuffled_trajectory"}
 #: the rows measured, in the table's order: models, the shuffled render, then the floors
 TABLE = ("full", "no_render", "no_trajectory", "shuffled", "shuffled_trajectory", "seed_video", "still_first_frame",
          "mean_frame", "truth")
@@ -280,7 +282,8 @@ def generate_all(out: Path, c: dict, rows: dict, evaluated: list[dict], trajecto
     robot = anchordream.embodiment("panda")
     settings = GenerationSettings(steps=c["denoise"], guidance=1.0, window=c["window"], condition_frames=1, seed=0)
     videos: dict[str, dict[str, np.ndarray]] = {}
-    plan = [(row, row) for row in rows] + ([("shuffled", "full"), ("shuffled_trajectory", "full")] if "full" in rows else [])
+    swaps = [SWAPS[swap] for swap in c.get("swaps", tuple(SWAPS))] if "full" in rows else []
+    plan = [(row, row) for row in rows] + [(name, "full") for name in swaps]
     for name, row in plan:
         backbone = None
         videos[name] = {}
@@ -652,6 +655,9 @@ def main(argv=None) -> int:
                         help="expanded trajectories of each seed replayed for their truth (and so generated)")
     parser.add_argument("--evaluate", type=int, default=30, help="most truth trajectories generated per row")
     parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=ROWS)
+    parser.add_argument("--swaps", nargs="*", default=list(SWAPS), choices=list(SWAPS),
+                        help="the full model's test-time swaps to generate: another trajectory's render (the "
+                             "shuffled row), another trajectory's tokens (shuffled_trajectory); none: --swaps alone")
     parser.add_argument("--full-model", type=Path, default=None,
                         help="measure this trained model folder as the full row instead of training one (e.g. the "
                              "committed Lift demo model); its x0 check is skipped (its autoencoder is not this run's)")
@@ -662,6 +668,7 @@ def main(argv=None) -> int:
     from anchordream.trajectory import load_trajectories
 
     c = config(args)
+    c["swaps"] = tuple(args.swaps)
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     timings = {}
