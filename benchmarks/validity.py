@@ -54,6 +54,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
+from anchordream.generation.features import FEATURE_MODES  # noqa: E402
+
 TASK = "Lift"
 PROMPT = "lift the red cube"
 ROWS = ("full", "no_render", "no_trajectory")
@@ -282,7 +284,7 @@ def generate_all(out: Path, c: dict, rows: dict, evaluated: list[dict], trajecto
     robot = anchordream.embodiment("panda")
     settings = GenerationSettings(steps=c["denoise"], guidance=1.0, window=c["window"], condition_frames=1, seed=0)
     videos: dict[str, dict[str, np.ndarray]] = {}
-    swaps = [SWAPS[swap] for swap in c.get("swaps", tuple(SWAPS))] if "full" in rows else []
+    swaps = [SWAPS[swap] for swap in c["swaps"]] if "full" in rows else []
     plan = [(row, row) for row in rows] + [(name, "full") for name in swaps]
     for name, row in plan:
         backbone = None
@@ -642,8 +644,7 @@ def main(argv=None) -> int:
                              "for as many tokens as 12 frames at 1)")
     parser.add_argument("--object-weight", type=float, default=0.0,
                         help="train.params.object_weight: the objects' latent positions weigh 1 + this in the loss")
-    parser.add_argument("--trajectory-features", default="rotation_6d",
-                        choices=("opening", "finger_joints", "rotation_6d"),
+    parser.add_argument("--trajectory-features", default="rotation_6d", choices=sorted(FEATURE_MODES),
                         help="what the trajectory tokens are made of (anchordream-cosmos-init's flag; the committed "
                              "Lift model's: opening, with --raw-trajectory-features)")
     parser.add_argument("--raw-trajectory-features", action="store_true",
@@ -667,8 +668,7 @@ def main(argv=None) -> int:
         parser.error("--full-model is measured as the full row; add full to --rows")
     from anchordream.trajectory import load_trajectories
 
-    c = config(args)
-    c["swaps"] = tuple(args.swaps)
+    c = {**config(args), "swaps": tuple(args.swaps)}
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     timings = {}

@@ -57,10 +57,14 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
     assert again.returncode == 0, again.stderr[-2000:]
     assert "anchordream train" not in again.stdout and "anchordream-robosuite-record" not in again.stdout
     # a model trained elsewhere measured as the full row: nothing trained for it, its videos kept apart
-    given = _run(out, "--rows", "full", "--full-model", str(out / "models" / "full" / "train" / "model"))
+    # (only the tokens swapped: --swaps picks the test-time rows)
+    given = _run(out, "--rows", "full", "--full-model", str(out / "models" / "full" / "train" / "model"),
+                 "--swaps", "tokens")
     assert given.returncode == 0, given.stdout[-2000:] + given.stderr[-2000:]
     assert "anchordream train" not in given.stdout and "given:" in (out / "report.md").read_text()
     assert len(list((out / "generated").glob("shuffled_trajectory-given-*/*.safetensors"))) == len(rows["full"]["curves"])
+    assert not list((out / "generated").glob("shuffled-given-*"))
+    assert "shuffled" not in json.loads((out / "results.json").read_text())["results"]
     missing = _run(out, "--rows", "full", "--full-model", str(tmp_path / "nowhere"))
     assert missing.returncode != 0 and "--full-model" in missing.stderr and "Traceback" not in missing.stderr
 
