@@ -62,6 +62,12 @@ class TrainParams(BaseModel):
     max_condition_latent_frames: int = Field(
         2, ge=0, description="most clean conditioning latent frames (AnchorDream and Cosmos-Predict2: "
                              "max_num_conditional_frames=2, the 5 frames a later window continues from)")
+    first_window_share: float = Field(
+        0.0, ge=0, le=1, description="share of samples drawn as the generation's first window: start 0 and no "
+                                     "conditioning frame, the case where nothing but the render's future and the "
+                                     "trajectory tokens can place the scene (with uniform starts and counts it is "
+                                     "1 sample in starts x (max - min + 1), about 1 in 56 for 27-frame seeds in "
+                                     "9-frame windows); 0: Cosmos' uniform draw")
 
     object_weight: float = Field(
         0.0, ge=0, description="extra loss weight on the latent positions that show the scene's objects: 1 + this "

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import torch
 from anchordream_cosmos.train_params import TrainParams
+from anchordream_cosmos.training.window_latents import window_starts
 
 from .conftest import train_manifest
 
@@ -162,3 +163,21 @@ def test_conditioning_that_leaves_nothing_to_denoise_is_refused(trainer_for):
 def test_a_conditioning_range_upside_down_is_refused():
     with pytest.raises(ValueError, match="min_condition_latent_frames 2 is above max_condition_latent_frames 1"):
         TrainParams(min_condition_latent_frames=2, max_condition_latent_frames=1)
+
+
+def test_first_window_share_draws_the_generations_first_window(trainer_for):
+    """A share of samples is the generation's first window: start 0, no conditioning frame;
+    the rest keep Cosmos' uniform starts and counts, and a share of 0 leaves the batches
+    exactly as before the option (no extra draw)."""
+    plain, shared = trainer_for("plain"), trainer_for("first", first_window_share=0.4)
+    drawn = [(start, k) for b in batches(shared, 1500) for start, k in zip(b.starts, b.condition_latent_frames)]
+    first = np.mean([start == 0 and k == 0 for start, k in drawn])
+    starts = {len(window_starts(ep.length, shared.settings.window, 4)) for ep in shared.episodes}
+    uniform = np.mean([1 / (n * 3) for n in starts])       # the chance of (0, 0) without the option
+    assert abs(first - (0.4 + 0.6 * uniform)) < 0.04, (first, uniform)
+    assert {k for _, k in drawn} == {0, 1, 2} and len({start for start, _ in drawn}) > 1
+    zero = trainer_for("zero", first_window_share=0.0)
+    for step in (0, 5):
+        a, b = plain.sample_batch(step), zero.sample_batch(step)
+        assert a.starts == b.starts and a.condition_latent_frames == b.condition_latent_frames
+        assert torch.equal(a.noise, b.noise) and torch.equal(a.sigma, b.sigma)

@@ -7,7 +7,9 @@ exactly the batches of a run that never stopped, and a global batch split over p
 process drawing them all would. A window starts at a multiple of ``window_stride``; its
 latents come from ``trainer.windows`` (:mod:`.window_latents`: the latent cache, or the VAE at
 each step). Each sample conditions on a count of latent frames uniform in
-``[min, max]_condition_latent_frames`` (Cosmos' randint); a dropped prompt becomes the empty
+``[min, max]_condition_latent_frames`` (Cosmos' randint), except the ``first_window_share`` of
+samples drawn as the generation's first window (start 0, no conditioning; with the share at 0
+no draw is made, so the batches are those of runs made before it); a dropped prompt becomes the empty
 prompt's embedding (or zeros), a dropped trajectory an all-padding one (zero features, mask
 0); sigmas follow :func:`.objective.sample_sigma`.
 """
@@ -41,6 +43,7 @@ class Batch:
     condition_latent_frames: list[int]
     fps: int
     episodes: list[str]
+    starts: list[int]             # each window's first frame in its episode
     objects: torch.Tensor | None = None   # (B, 1, f, h, w) where the objects are (train.params.object_weight)
 
 
@@ -49,6 +52,7 @@ def sample_batch(trainer, step: int) -> Batch:
     s = trainer.settings
     p = s.params
     reals, renders, trajs, masks, cond, embeds, ids, noises, sigmas, objects = [], [], [], [], [], [], [], [], [], []
+    window_firsts = []
     for sample in trainer.samples:
         rng = np.random.default_rng([p.seed, step, sample])
         index = int(rng.integers(len(trainer.episodes)))
@@ -56,13 +60,18 @@ def sample_batch(trainer, step: int) -> Batch:
         total = ep.length
         starts = window_starts(total, s.window, p.window_stride)
         start = starts[int(rng.integers(len(starts)))]
+        first_window = p.first_window_share > 0 and rng.random() < p.first_window_share
+        if first_window:
+            start = 0
         window = Window(0, start, start + s.window, 0)
+        window_firsts.append(start)
         real, render = trainer.windows.latents(index, start)
         reals.append(real)
         renders.append(render)
         if trainer.objects is not None:
             objects.append(trainer.objects.window(index, start, s.window))
-        cond.append(int(rng.integers(p.min_condition_latent_frames, p.max_condition_latent_frames + 1)))
+        drawn = int(rng.integers(p.min_condition_latent_frames, p.max_condition_latent_frames + 1))
+        cond.append(0 if first_window else drawn)
         embeds.append(_dropped_prompt(trainer) if rng.random() < p.text_dropout else trainer.embeds[ep.prompt])
         ids.append(ep.id)
         dropped_trajectory = rng.random() < p.trajectory_dropout
@@ -85,7 +94,7 @@ def sample_batch(trainer, step: int) -> Batch:
         trajectory=torch.stack(trajs) if trajs else None,
         trajectory_mask=torch.stack(masks) if masks else None,
         noise=torch.cat(noises), sigma=torch.cat(sigmas), condition_latent_frames=cond,
-        fps=int(round(trainer.episodes[0].fps)), episodes=ids, objects=torch.cat(objects) if objects else None)
+        fps=int(round(trainer.episodes[0].fps)), episodes=ids, starts=window_firsts, objects=torch.cat(objects) if objects else None)
 
 
 def _dropped_prompt(trainer) -> torch.Tensor:

@@ -32,6 +32,8 @@ class TrainSettings:
         if not self.params.object_weight:   # off, the objective of checkpoints made before the option
             out["params"].pop("object_weight")
             out["params"].pop("object_threshold")
+        if not self.params.first_window_share:   # likewise
+            out["params"].pop("first_window_share")
         if self.params.mode == "full":   # no LoRA to shape
             del out["lora_rank"], out["lora_alpha"]
         return out
