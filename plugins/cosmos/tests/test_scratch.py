@@ -83,7 +83,10 @@ def test_patch_autoencoder_reconstructs_held_out_frames_with_normalised_latents(
     again = PatchAutoencoder.from_pretrained(tmp_path / "vae", use_safetensors=True)
     assert all(torch.equal(a, b) for a, b in zip(again.state_dict().values(), autoencoder.state_dict().values()))
     assert vae_scale_factors(again.config) == (4, 1) and vae_scale_factors(TINY_VAE) == (8, 4)
-    # the latent cache's key: the same for the same folder, another for another fit
+    # the latent cache's key: the same for the same autoencoder wherever it was loaded from
+    # (a trained model's folder carries a copy), another for another fit
+    again.save_pretrained(tmp_path / "copied")
+    assert vae_fingerprint(PatchAutoencoder.from_pretrained(tmp_path / "copied")) == vae_fingerprint(again)
     other = fit_patch_autoencoder(fitted, seed=1, max_patches=500)
     other.save_pretrained(tmp_path / "other")
     assert vae_fingerprint(PatchAutoencoder.from_pretrained(tmp_path / "vae")) == vae_fingerprint(again)

@@ -152,8 +152,13 @@ class CachedWindows:
 
 
 def vae_fingerprint(vae) -> str:
-    """sha256 of the VAE's config, tiling and the leading values of every weight."""
-    digest = hashlib.sha256(json.dumps(dict(vae.config), sort_keys=True, default=str).encode())
+    """sha256 of the VAE's config, tiling and the leading values of every weight.
+
+    The config's private entries (diffusers' ``_name_or_path``, ``_diffusers_version``, ...) are
+    left out: the same autoencoder copied into another model folder (every model a full training
+    writes carries its own copy) encodes the same latents, and its cache stays valid."""
+    public = {k: v for k, v in dict(vae.config).items() if not k.startswith("_")}
+    digest = hashlib.sha256(json.dumps(public, sort_keys=True, default=str).encode())
     digest.update(str(getattr(vae, "use_tiling", False)).encode())
     for name, weight in vae.state_dict().items():
         digest.update(name.encode())
