@@ -91,14 +91,14 @@ def config(args) -> dict:
     if args.reduced:
         return {"seeds": 2, "per_seed": 1, "truth_per_seed": 1, "size": 64, "every": 4, "evaluate": 2, "steps": 2, "batch": 1,
                 "window": 9, "denoise": 2, "model": ["--layers", "1", "--heads", "2", "--head-dim", "16", "--transformer-patch", "4"],
-                "checkpoint_every": 1}
+                "checkpoint_every": 1, "first_window_share": args.first_window_share}
     return {"seeds": args.seeds, "per_seed": args.per_seed, "truth_per_seed": args.truth_per_seed, "size": 96, "every": 4, "evaluate": args.evaluate,
             "steps": args.steps, "batch": args.batch, "window": args.window, "denoise": args.denoise,
             "model": ["--layers", str(args.layers), "--heads", str(args.heads), "--head-dim", str(args.head_dim),
                       "--transformer-patch", str(args.transformer_patch), "--temporal-patch", str(args.temporal_patch),
                       "--trajectory-features", args.trajectory_features,
                       *(["--raw-trajectory-features"] if args.raw_trajectory_features else [])],
-            "checkpoint_every": 100, "object_weight": args.object_weight}
+            "checkpoint_every": 100, "object_weight": args.object_weight, "first_window_share": args.first_window_share}
 
 
 def manifest(out: Path, c: dict, row: str | None, *, model: Path | None) -> dict:
@@ -121,7 +121,9 @@ def manifest(out: Path, c: dict, row: str | None, *, model: Path | None) -> dict
                       "output": str(out / "models" / row / "train"),
                       "params": {"mode": "full", "checkpoint_every": c["checkpoint_every"], "warmup_steps":
                                  min(200, c["steps"] // 10), "seed": 0, **FROM_SCRATCH_NOISE,
-                                 **({"object_weight": c["object_weight"]} if c.get("object_weight") else {})}}
+                                 **({"object_weight": c["object_weight"]} if c.get("object_weight") else {}),
+                                 **({"first_window_share": c["first_window_share"]}
+                                    if c.get("first_window_share") else {})}}
     return m
 
 
@@ -559,26 +561,32 @@ def plots(out: Path, results: dict, trained: dict) -> None:
         (out / "loss.png").unlink(missing_ok=True)
 
 
-def model_line(c: dict, out: Path) -> str:
-    """The trained model's size and objective, from the run's ``anchordream-cosmos-init`` flags,
-    and its trajectory tokens' features from the full row's model as built (a resumed run keeps
-    the folder an earlier version made)."""
-    flags, given = {}, iter(c["model"])
-    for flag in given:
-        flags[flag] = True if flag == "--raw-trajectory-features" else next(given)
-    width = int(flags["--heads"]) * int(flags["--head-dim"])
-    patch = f"{flags.get('--temporal-patch', '1')}x{flags['--transformer-patch']}x{flags['--transformer-patch']}"
-    weight = c.get("object_weight") or 0
-    line = (f"{flags['--layers']} blocks of width {width}, transformer patch {patch} (frames x latent pixels), "
-            + (f"object weight {weight:g} (the objects' latent positions weigh {1 + weight:g})" if weight
-               else "Cosmos' loss unweighted"))
-    built = out / "models" / "full" / "init" / "transformer" / "config.json"
-    if built.is_file():
-        from anchordream_cosmos.trajectory_embedder import feature_mode
+def model_line(c: dict, out: Path, full: dict | None = None) -> str:
+    """The full row's model: its size, patch and trajectory tokens from its transformer's config
+    (the model as built: a resumed run keeps the folder an earlier version made, and a model given
+    with --full-model is described as it is, not as this run's flags would build it), then the
+    objective this run trains with (a given model's own is not known here)."""
+    folder = Path(full["model"]) if full else out / "models" / "full" / "init"
+    built = folder / "transformer" / "config.json"
+    if not built.is_file():
+        return "not built yet"
+    from anchordream_cosmos.trajectory_embedder import feature_mode
 
-        config = json.loads(built.read_text())
+    config = json.loads(built.read_text())
+    width = config["num_attention_heads"] * config["attention_head_dim"]
+    patch = "x".join(map(str, config["patch_size"]))
+    line = f"{config['num_layers']} blocks of width {width}, transformer patch {patch} (frames x latent pixels)"
+    if config.get("trajectory_length"):
         line += (f", trajectory tokens of {feature_mode(config['trajectory_feature_dim'])} features, "
                  + ("standardised" if config.get("trajectory_feature_shift") else "raw"))
+    if full and full.get("given"):
+        return line + "; given (--full-model), trained with its own settings"
+    weight = c.get("object_weight") or 0
+    line += (f"; object weight {weight:g} (the objects' latent positions weigh {1 + weight:g})" if weight
+             else "; Cosmos' loss unweighted")
+    if c.get("first_window_share"):
+        line += (f", {c['first_window_share']:.0%} of samples the generation's first window (start 0, no "
+                 "conditioning frame)")
     return line
 
 
@@ -587,7 +595,7 @@ def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, exp
              f"{c['seeds']} seeds (cube within +-10 cm), {expansion['accepted']} expanded trajectories at +-10 cm "
              f"(held out), {len(results['full']['curves']) if 'full' in results else 0} of them generated per row; "
              f"agentview {c['size']}x{c['size']} at 5 fps, windows of {c['window']} frames, {c['denoise']} denoising "
-             "steps, guidance 1.", "", f"Model: {model_line(c, out)}.", "",
+             "steps, guidance 1.", "", f"Model: {model_line(c, out, trained.get('full'))}.", "",
              "| row | first frame px / cm | grasp px / cm | end px / cm | cube found | robot PSNR (mask) | frame PSNR |",
              "|---|---|---|---|---|---|---|"]
     for name in TABLE:
@@ -644,6 +652,10 @@ def main(argv=None) -> int:
                              "for as many tokens as 12 frames at 1)")
     parser.add_argument("--object-weight", type=float, default=0.0,
                         help="train.params.object_weight: the objects' latent positions weigh 1 + this in the loss")
+    parser.add_argument("--first-window-share", type=float, default=0.0,
+                        help="train.params.first_window_share: this share of samples is the generation's first "
+                             "window (start 0, no conditioning), where only the tokens and the render's future "
+                             "can place the cube")
     parser.add_argument("--trajectory-features", default="rotation_6d", choices=sorted(FEATURE_MODES),
                         help="what the trajectory tokens are made of (anchordream-cosmos-init's flag; the committed "
                              "Lift model's: opening, with --raw-trajectory-features)")

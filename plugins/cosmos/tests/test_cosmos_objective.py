@@ -181,3 +181,22 @@ def test_first_window_share_draws_the_generations_first_window(trainer_for):
         a, b = plain.sample_batch(step), zero.sample_batch(step)
         assert a.starts == b.starts and a.condition_latent_frames == b.condition_latent_frames
         assert torch.equal(a.noise, b.noise) and torch.equal(a.sigma, b.sigma)
+
+
+def test_token_reliance_is_zero_for_a_model_that_ignores_its_tokens_and_not_for_one_that_reads_them(trainer_for):
+    """A zero embedder (what a model never trained on tokens has) gives another episode's tokens
+    exactly its own loss; an embedder that turns trajectories into distinct tokens changes it on
+    every batch, even where a batch holds one episode twice; the trainer's own params are put back."""
+    from anchordream_cosmos.training.token_reliance import token_reliance
+
+    trainer = trainer_for("reliance", text_dropout=0.3)
+    embedder = trainer.transformer.trajectory_embedder
+    assert not embedder.proj.weight.any()
+    ignored = token_reliance(trainer, 3)
+    assert ignored["own"] == ignored["other"] and ignored["difference"] == 0 and ignored["worse"] == 0
+    assert trainer.settings.params.first_window_share == 0 and trainer.settings.params.text_dropout == 0.3
+    with torch.no_grad():
+        embedder.proj.weight.copy_(torch.randn(embedder.proj.weight.shape, generator=torch.Generator().manual_seed(0)))
+    read = token_reliance(trainer, 3)
+    assert all(a != b for a, b in zip(read["own"], read["other"])), read
+    assert read["low"] <= read["difference"] <= read["high"]

@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 pytest.importorskip("anchordream_cosmos", reason="the cosmos plugin is not installed")
 # its own unit of work: it records its own seeds, so it need not wait for robosuite's group
@@ -26,7 +27,9 @@ SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "validity.py"
 
 
 def _run(out: Path, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(SCRIPT), "--reduced", "--out", str(out), *args], capture_output=True,
+    # every sitting trains the generation's first window for half its samples (issue 22's option)
+    return subprocess.run([sys.executable, str(SCRIPT), "--reduced", "--out", str(out), "--first-window-share", "0.5",
+                           *args], capture_output=True,
                           text=True, timeout=900, env={**os.environ, "ANCHORDREAM_PROGRESS": "0"})
 
 
@@ -47,11 +50,26 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
     report = (out / "report.md").read_text()
     assert "| full model (render + trajectory + text) |" in report and "## Goals" in report
     assert "trajectory tokens of rotation_6d features, standardised" in report   # anchordream-cosmos-init's default
+    assert "50% of samples the generation's first window" in report
+    trained = yaml.safe_load((out / "models" / "full" / "train.yaml").read_text())
+    assert trained["train"]["params"]["first_window_share"] == 0.5
     # the ablations against the full model, trajectory by trajectory
     assert "## What each input adds" in report and "| trained without trajectory tokens |" in report
     assert all(len(rows[name]["per"]["grasp_cm"]) == len(rows["full"]["curves"]) for name in rows)
     for picture in ("loss.png", "error_by_frame.png", "sheet_full.png", "sheet_shuffled.png"):
         assert (out / picture).stat().st_size > 1000, picture
+    # the tokens' share of the first window's loss, from the full row's own training manifest
+    run_files = sorted(str(p.relative_to(out)) for p in (out / "models" / "full" / "train").rglob("*"))
+    reliance = subprocess.run([sys.executable, str(SCRIPT.with_name("token_reliance.py")),
+                               str(out / "models" / "full" / "train.yaml"), "--model",
+                               str(out / "models" / "full" / "train" / "model"), "--batches", "2"],
+                              capture_output=True, text=True, timeout=600)
+    assert reliance.returncode == 0, reliance.stdout[-2000:] + reliance.stderr[-2000:]
+    assert "with its own trajectory tokens" in reliance.stdout and "of 2 batches" in reliance.stdout
+    assert sorted(str(p.relative_to(out)) for p in (out / "models" / "full" / "train").rglob("*")) == run_files
+    wrong = subprocess.run([sys.executable, str(SCRIPT.with_name("token_reliance.py")), str(out / "models" / "full"
+                            / "train.yaml"), "--model", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert wrong.returncode == 2 and "not a model folder" in wrong.stderr and "Traceback" not in wrong.stderr
     # a second sitting finds every stage done: nothing is recorded, trained or generated again
     again = _run(out)
     assert again.returncode == 0, again.stderr[-2000:]

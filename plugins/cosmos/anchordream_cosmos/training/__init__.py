@@ -3,7 +3,8 @@ LoRA fine-tuning of a pretrained model, or every weight of one built from scratc
 
 One idea per module: :mod:`.settings`, :mod:`.window_latents` (the VAE latents of the windows,
 cached once), :mod:`.batches`, :mod:`.objective`, :mod:`.trainer` (the loop), :mod:`.checkpoints`,
-:mod:`.loss_log`; :func:`build_trainer` builds it for a run.
+:mod:`.loss_log`, :mod:`.token_reliance` (what a trained model's trajectory tokens carry); :func:`build_trainer`
+builds it for a run.
 
 The data is the core's (:func:`anchordream.stages.training_data.training_pairs`): for each
 seed episode, the real camera videos and the robot-only render of the same joint trajectory

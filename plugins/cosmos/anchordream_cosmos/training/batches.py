@@ -76,8 +76,7 @@ def sample_batch(trainer, step: int) -> Batch:
         ids.append(ep.id)
         dropped_trajectory = rng.random() < p.trajectory_dropout
         if trainer.backbone.uses_trajectory:
-            flagged = np.concatenate([ep.features, in_window_flag(total, window)[:, None]], axis=1)
-            traj, mask = fixed_length(flagged, trainer.transformer.config.trajectory_length)
+            traj, mask = trajectory_tokens(trainer, ep, window)
             if dropped_trajectory:
                 traj, mask = np.zeros_like(traj), np.zeros_like(mask)
             trajs.append(torch.from_numpy(traj))
@@ -95,6 +94,13 @@ def sample_batch(trainer, step: int) -> Batch:
         trajectory_mask=torch.stack(masks) if masks else None,
         noise=torch.cat(noises), sigma=torch.cat(sigmas), condition_latent_frames=cond,
         fps=int(round(trainer.episodes[0].fps)), episodes=ids, starts=window_firsts, objects=torch.cat(objects) if objects else None)
+
+
+def trajectory_tokens(trainer, episode, window: Window) -> tuple[np.ndarray, np.ndarray]:
+    """The embedder's input for ``episode`` seen from ``window``: its features and the in-window
+    flag, padded or resampled to the transformer's trajectory length, and the mask."""
+    flagged = np.concatenate([episode.features, in_window_flag(episode.length, window)[:, None]], axis=1)
+    return fixed_length(flagged, trainer.transformer.config.trajectory_length)
 
 
 def _dropped_prompt(trainer) -> torch.Tensor:

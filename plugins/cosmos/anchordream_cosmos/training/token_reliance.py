@@ -1,0 +1,66 @@
+"""What a model's trajectory tokens carry: its loss with each sample's own tokens against another's.
+
+The samples are the generation's first window (start 0, no clean conditioning frame), the one
+case where nothing but the render's future and the tokens can place the scene. Each batch is
+denoised twice, with the same latents, render, noise and sigma: once with every sample's own
+trajectory, once with the next seed episode's (as its own first window would show it). A model that ignores its tokens scores the same both ways, to the bit; the
+paired difference, over many batches, says how much of the first window's loss the tokens
+explain. It takes forward passes only, a few minutes on a CPU where generating the same
+question's videos takes most of an hour, and it reads the training seeds: a model that does
+not use its tokens there will not use them on held-out trajectories.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from anchordream.errors import AnchorDreamError
+
+from anchordream.generation import Window
+
+from .batches import trajectory_tokens
+from .objective import velocity_loss
+
+#: batches drawn from steps no training run of a few thousand steps reaches
+FIRST_STEP = 1_000_000
+
+
+def token_reliance(trainer, batches: int, first_step: int = FIRST_STEP) -> dict:
+    """Losses of ``batches`` first-window batches with own and with the next episode's trajectories.
+
+    Returns ``own`` and ``other`` (per-batch losses), ``difference`` (their mean difference,
+    other minus own), its bootstrap 95% interval ``low``/``high``, ``relative`` (over the mean
+    own loss) and ``worse`` (batches whose loss rose with another's tokens)."""
+    if trainer.transformer.trajectory_embedder is None or not trainer.backbone.uses_trajectory:
+        raise AnchorDreamError("this model takes no trajectory tokens: there is nothing to swap")
+    if len(trainer.episodes) < 2:
+        raise AnchorDreamError("swapping tokens needs 2 or more seed episodes; add seeds")
+    saved = trainer.settings.params
+    trainer.settings.params = saved.model_copy(update={"first_window_share": 1.0, "text_dropout": 0.0,
+                                                       "trajectory_dropout": 0.0})
+    trainer.model.eval()
+    own, other = [], []
+    try:
+        for step in range(first_step, first_step + batches):
+            batch = trainer.sample_batch(step)
+            with torch.no_grad():
+                own.append(float(velocity_loss(trainer, batch)))
+                others = [_next_episode(trainer, id) for id in batch.episodes]
+                tokens = [trajectory_tokens(trainer, ep, Window(0, 0, trainer.settings.window, 0)) for ep in others]
+                batch.trajectory = torch.stack([torch.from_numpy(t) for t, _ in tokens])
+                batch.trajectory_mask = torch.stack([torch.from_numpy(m) for _, m in tokens])
+                other.append(float(velocity_loss(trainer, batch)))
+    finally:
+        trainer.settings.params = saved
+    own, other = np.asarray(own), np.asarray(other)
+    difference = other - own
+    means = np.random.default_rng(0).choice(difference, (2000, len(difference))).mean(1)
+    return {"batches": batches, "own": own.tolist(), "other": other.tolist(), "difference": float(difference.mean()),
+            "low": float(np.percentile(means, 2.5)), "high": float(np.percentile(means, 97.5)),
+            "relative": float(difference.mean() / own.mean()), "worse": int((difference > 0).sum())}
+
+
+def _next_episode(trainer, episode_id: str):
+    ids = [ep.id for ep in trainer.episodes]
+    return trainer.episodes[(ids.index(episode_id) + 1) % len(ids)]
