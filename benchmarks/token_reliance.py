@@ -33,6 +33,8 @@ def main(argv=None) -> int:
     parser.add_argument("--batches", type=int, default=60, help="batches of train.batch_size first windows")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args(argv)
+    if args.batches < 1:
+        parser.error(f"--batches must be 1 or more, got {args.batches}")
     from anchordream.config import load_manifest
     from anchordream.errors import AnchorDreamError
     from anchordream.stages import RunContext

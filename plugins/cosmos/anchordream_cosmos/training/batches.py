@@ -9,8 +9,8 @@ latents come from ``trainer.windows`` (:mod:`.window_latents`: the latent cache,
 each step). Each sample conditions on a count of latent frames uniform in
 ``[min, max]_condition_latent_frames`` (Cosmos' randint), except the ``first_window_share`` of
 samples drawn as the generation's first window (start 0, no conditioning; with the share at 0
-no draw is made, so the batches are those of runs made before it); a dropped prompt becomes the empty
-prompt's embedding (or zeros), a dropped trajectory an all-padding one (zero features, mask
+no draw is made, so the batches are those of runs made before it); a dropped prompt becomes the
+empty prompt's embedding (or zeros), a dropped trajectory an all-padding one (zero features, mask
 0); sigmas follow :func:`.objective.sample_sigma`.
 """
 
@@ -60,6 +60,7 @@ def sample_batch(trainer, step: int) -> Batch:
         total = ep.length
         starts = window_starts(total, s.window, p.window_stride)
         start = starts[int(rng.integers(len(starts)))]
+        # the start and the count below are drawn either way, so each later draw stays where it was
         first_window = p.first_window_share > 0 and rng.random() < p.first_window_share
         if first_window:
             start = 0
@@ -93,7 +94,8 @@ def sample_batch(trainer, step: int) -> Batch:
         trajectory=torch.stack(trajs) if trajs else None,
         trajectory_mask=torch.stack(masks) if masks else None,
         noise=torch.cat(noises), sigma=torch.cat(sigmas), condition_latent_frames=cond,
-        fps=int(round(trainer.episodes[0].fps)), episodes=ids, starts=window_firsts, objects=torch.cat(objects) if objects else None)
+        fps=int(round(trainer.episodes[0].fps)), episodes=ids, starts=window_firsts,
+        objects=torch.cat(objects) if objects else None)
 
 
 def trajectory_tokens(trainer, episode, window: Window) -> tuple[np.ndarray, np.ndarray]:

@@ -3,9 +3,9 @@
 The samples are the generation's first window (start 0, no clean conditioning frame), the one
 case where nothing but the render's future and the tokens can place the scene. Each batch is
 denoised twice, with the same latents, render, noise and sigma: once with every sample's own
-trajectory, once with the next seed episode's (as its own first window would show it). A model that ignores its tokens scores the same both ways, to the bit; the
-paired difference, over many batches, says how much of the first window's loss the tokens
-explain. It takes forward passes only, a few minutes on a CPU where generating the same
+trajectory, once with the next seed episode's (as its own first window would show it). A model
+that ignores its tokens scores the same both ways, to the bit; the paired difference, over many
+batches, says how much of the first window's loss the tokens explain. It takes forward passes only, a few minutes on a CPU where generating the same
 question's videos takes most of an hour, and it reads the training seeds: a model that does
 not use its tokens there will not use them on held-out trajectories.
 """
@@ -16,7 +16,6 @@ import numpy as np
 import torch
 
 from anchordream.errors import AnchorDreamError
-
 from anchordream.generation import Window
 
 from .batches import trajectory_tokens
@@ -40,14 +39,16 @@ def token_reliance(trainer, batches: int, first_step: int = FIRST_STEP) -> dict:
     trainer.settings.params = saved.model_copy(update={"first_window_share": 1.0, "text_dropout": 0.0,
                                                        "trajectory_dropout": 0.0})
     trainer.model.eval()
+    first = Window(0, 0, trainer.settings.window, 0)
+    order = {ep.id: i for i, ep in enumerate(trainer.episodes)}
     own, other = [], []
     try:
         for step in range(first_step, first_step + batches):
             batch = trainer.sample_batch(step)
             with torch.no_grad():
                 own.append(float(velocity_loss(trainer, batch)))
-                others = [_next_episode(trainer, id) for id in batch.episodes]
-                tokens = [trajectory_tokens(trainer, ep, Window(0, 0, trainer.settings.window, 0)) for ep in others]
+                others = [trainer.episodes[(order[id] + 1) % len(order)] for id in batch.episodes]
+                tokens = [trajectory_tokens(trainer, ep, first) for ep in others]
                 batch.trajectory = torch.stack([torch.from_numpy(t) for t, _ in tokens])
                 batch.trajectory_mask = torch.stack([torch.from_numpy(m) for _, m in tokens])
                 other.append(float(velocity_loss(trainer, batch)))
@@ -60,7 +61,3 @@ def token_reliance(trainer, batches: int, first_step: int = FIRST_STEP) -> dict:
             "low": float(np.percentile(means, 2.5)), "high": float(np.percentile(means, 97.5)),
             "relative": float(difference.mean() / own.mean()), "worse": int((difference > 0).sum())}
 
-
-def _next_episode(trainer, episode_id: str):
-    ids = [ep.id for ep in trainer.episodes]
-    return trainer.episodes[(ids.index(episode_id) + 1) % len(ids)]
