@@ -51,6 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--trajectory-length", type=_positive, default=64, help="trajectory tokens")
     parser.add_argument("--trajectory-features", choices=sorted(FEATURE_MODES), default="rotation_6d",
                         help="per-step features the trajectory tokens are made of")
+    parser.add_argument("--trajectory-summary", type=int, default=0, metavar="STEPS",
+                        help="also add the trajectory at this many steps, as one vector, to the timestep "
+                             "embedding (every block's adaptive norms); 0: tokens only")
     parser.add_argument("--raw-trajectory-features", action="store_true",
                         help="feed the features as they are (metres, unit rotations), not standardised by the "
                              "seeds' mean and spread")
@@ -79,6 +82,9 @@ def init_model(args: argparse.Namespace) -> str:
 
     if args.out.exists():
         raise AnchorDreamError(f"{args.out} exists; give a new folder for the model")
+    if args.trajectory_summary < 0 or (args.trajectory_summary and args.no_trajectory):
+        raise AnchorDreamError(f"--trajectory-summary {args.trajectory_summary}: give 0 or more steps, and 0 with "
+                               "--no-trajectory (the summary is part of the trajectory conditioning)")
     check_sizes(args.patch_size, args.z_dim)   # before the minutes of reading and rendering the seeds
     manifest = load_manifest(args.manifest, check_files=False)   # backbone.model may be OUT, not yet made
     if not manifest.seed.path.exists():
@@ -93,14 +99,16 @@ def init_model(args: argparse.Namespace) -> str:
     build_scratch_model(args.out, autoencoder, layers=args.layers, heads=args.heads, head_dim=args.head_dim,
                         patch=patch, anchored=not args.no_render,
                         trajectory_length=0 if args.no_trajectory else args.trajectory_length,
-                        trajectory_features=args.trajectory_features, standardisation=stats, seed=args.seed)
+                        trajectory_features=args.trajectory_features, standardisation=stats,
+                        trajectory_summary=args.trajectory_summary, seed=args.seed)
     width = args.heads * args.head_dim
     return (f"autoencoder: {args.patch_size}x{args.patch_size} patches -> {args.z_dim} channels, PSNR "
             f"{psnr['real']:.1f} dB on {len(real)} real frames, {psnr['render']:.1f} dB on {len(render)} render "
             f"frames\nmodel: {args.layers} blocks of width {width}, transformer patch {'x'.join(map(str, patch))}, "
             f"{'no render' if args.no_render else 'anchored on the render'}, "
             f"{'no trajectory tokens' if args.no_trajectory else f'{args.trajectory_length} trajectory tokens'}"
-            f"{'' if args.no_trajectory else f' of {args.trajectory_features} features' + ('' if stats else ' (raw)')} "
+            f"{'' if args.no_trajectory else f' of {args.trajectory_features} features' + ('' if stats else ' (raw)')}"
+            f"{f', summary of {args.trajectory_summary} steps' if args.trajectory_summary else ''} "
             f"-> {args.out}\nnext: backbone.model: {args.out}, train.params.mode: full, then anchordream train")
 
 

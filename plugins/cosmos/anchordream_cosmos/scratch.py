@@ -40,10 +40,12 @@ ROPE_SCALE = (1.0, 1.0, 1.0)
 def build_scratch_model(folder: str | Path, autoencoder: PatchAutoencoder, *, layers: int = 6, heads: int = 4,
                         head_dim: int = 32, mlp_ratio: float = 4.0, patch: tuple[int, int, int] = (1, 2, 2),
                         anchored: bool = True, trajectory_length: int = 64, trajectory_features: str = "opening",
-                        standardisation: tuple[list[float], list[float]] | None = None, seed: int = 0) -> Path:
+                        standardisation: tuple[list[float], list[float]] | None = None,
+                        trajectory_summary: int = 0, seed: int = 0) -> Path:
     """Write a complete model folder around ``autoencoder`` (atomically) and return it; its
     trajectory embedder takes ``trajectory_features`` (a mode of ``generation.features``),
-    standardised by ``(shift, scale)`` if given (``trajectory_embedder.standardisation``)."""
+    standardised by ``(shift, scale)`` if given (``trajectory_embedder.standardisation``), and with a
+    ``trajectory_summary`` of that many steps added to the timestep embedding if above 0."""
     import torch
     from diffusers import FlowMatchEulerDiscreteScheduler
     from transformers import T5Config, T5EncoderModel
@@ -71,6 +73,7 @@ def build_scratch_model(folder: str | Path, autoencoder: PatchAutoencoder, *, la
         adaln_lora_dim=max(1, width // 8),   # the 2B's ratio (256 of 2048)
         patch_size=tuple(patch), rope_scale=ROPE_SCALE, anchor_channels=anchor, anchor_init="random",
         trajectory_length=trajectory_length, trajectory_feature_dim=FEATURE_DIMS[trajectory_features],
-        trajectory_feature_shift=shift, trajectory_feature_scale=scale).eval()
+        trajectory_feature_shift=shift, trajectory_feature_scale=scale,
+        trajectory_summary_steps=trajectory_summary if trajectory_length else 0).eval()
     return save_components({"text_encoder": text_encoder, "tokenizer": tokenizer, "transformer": transformer,
                             "vae": autoencoder, "scheduler": FlowMatchEulerDiscreteScheduler(**SCHEDULER)}, folder)

@@ -26,6 +26,13 @@ object's place, a few centimetres) is a small part of them; since a zero layer's
 features times the tokens' gradient, it is that part which has to grow out of the offsets.
 ``anchordream-cosmos-init`` sets them to the seeds' mean and spread for a model trained from
 scratch; a released checkpoint's embedder has none (raw features, as it was trained).
+
+A summary (``summary_steps`` K > 0, built only for models trained from scratch): the real rows
+resampled to K evenly spaced steps, flattened and passed through a two-layer MLP to one vector of
+the transformer's width (``summary_dim``), which the transformer adds to its timestep embedding,
+so it reaches every block's adaptive norms (shift, scale, gate) instead of competing with the
+text for cross-attention. Its last layer starts at zero (the model starts as without it), its
+first at the constructor's random init: a zero first layer would leave both without gradient.
 """
 
 from __future__ import annotations
@@ -48,14 +55,24 @@ FEATURE_DIM = FEATURE_DIMS["opening"]
 class TrajectoryEmbedder(ModelMixin, ConfigMixin):
     @register_to_config
     def __init__(self, feature_dim: int = FEATURE_DIM, length: int = 512, embed_dim: int = 1024,
-                 padding: str = "zero", shift: list[float] | None = None, scale: list[float] | None = None):
+                 padding: str = "zero", shift: list[float] | None = None, scale: list[float] | None = None,
+                 summary_steps: int = 0, summary_dim: int = 0):
         super().__init__()
         if padding not in PADDINGS:
             raise AnchorDreamError(f"trajectory padding must be one of {PADDINGS}, got {padding!r}")
         check_standardisation(feature_dim, shift, scale)
+        if summary_steps < 0 or (summary_steps > 0) != (summary_dim > 0):
+            raise AnchorDreamError(f"a trajectory summary needs both a step count and a width above 0 (or neither), "
+                                   f"got summary_steps={summary_steps}, summary_dim={summary_dim}")
         self.proj = nn.Linear(feature_dim, embed_dim)
         nn.init.zeros_(self.proj.weight)
         nn.init.zeros_(self.proj.bias)
+        self.summary = None
+        if summary_steps:
+            self.summary = nn.Sequential(nn.Linear(summary_steps * feature_dim, summary_dim), nn.SiLU(),
+                                         nn.Linear(summary_dim, summary_dim))
+            nn.init.zeros_(self.summary[2].weight)
+            nn.init.zeros_(self.summary[2].bias)
 
     @property
     def mode(self) -> str:
@@ -64,15 +81,32 @@ class TrajectoryEmbedder(ModelMixin, ConfigMixin):
 
     def forward(self, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """``features`` (B, L, feature_dim), ``mask`` (B, L) -> tokens (B, L, embed_dim)."""
-        features = features.to(self.proj.weight.dtype)
-        if self.config.shift is not None:
-            shift, scale = (torch.tensor(v, dtype=features.dtype, device=features.device)
-                            for v in (self.config.shift, self.config.scale))
-            features = (features - shift) / scale * mask.to(features.dtype).unsqueeze(-1)
-        tokens = self.proj(features)
+        tokens = self.proj(self._standardised(features, mask))
         if self.config.padding == "bias":
             return tokens
         return tokens * mask.to(tokens.dtype).unsqueeze(-1)
+
+    def summarise(self, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor | None:
+        """The whole trajectory as one vector (B, summary_dim), or None without a summary:
+        each sample's real rows (the mask's leading ones) at ``summary_steps`` evenly spaced
+        steps, first and last included."""
+        if self.summary is None:
+            return None
+        features = self._standardised(features, mask)
+        steps = self.config.summary_steps
+        real = mask.sum(1).clamp(min=1).to(features.dtype)                          # (B,)
+        where = torch.linspace(0, 1, steps, device=features.device, dtype=features.dtype)
+        index = torch.round(where[None] * (real[:, None] - 1)).long()              # (B, K)
+        picked = torch.gather(features, 1, index.unsqueeze(-1).expand(-1, -1, features.shape[-1]))
+        return self.summary(picked.flatten(1))
+
+    def _standardised(self, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        features = features.to(self.proj.weight.dtype)
+        if self.config.shift is None:
+            return features
+        shift, scale = (torch.tensor(v, dtype=features.dtype, device=features.device)
+                        for v in (self.config.shift, self.config.scale))
+        return (features - shift) / scale * mask.to(features.dtype).unsqueeze(-1)
 
 
 def check_standardisation(feature_dim: int, shift, scale) -> None:
@@ -111,6 +145,9 @@ def set_embedder_mode(transformer, mode: str, padding: str) -> None:
     caller then loads; a change of padding alone keeps the weights."""
     embedder = transformer.trajectory_embedder
     if embedder.mode != mode:
+        if embedder.summary is not None:
+            raise AnchorDreamError(f"this model's trajectory embedder has a summary trained on {embedder.mode!r} "
+                                   f"features; set backbone.params.trajectory_features to {embedder.mode!r} or auto")
         fresh = TrajectoryEmbedder(FEATURE_DIMS[mode], embedder.config.length, embedder.config.embed_dim, padding)
         transformer.trajectory_embedder = fresh.to(embedder.proj.weight.device, embedder.proj.weight.dtype)
         transformer.register_to_config(trajectory_feature_dim=FEATURE_DIMS[mode], trajectory_feature_shift=None,

@@ -9,7 +9,10 @@ tie the two inputs' random weights together, zero would make the render's start 
 ``anchor_init`` is stored in the config so a saved model says how it was made. Trajectory
 tokens from a :class:`TrajectoryEmbedder` (its feature standardisation, if any, kept in this
 config as ``trajectory_feature_shift`` and ``_scale``) are appended to the text tokens;
-``trajectory_length=0`` builds no embedder.
+``trajectory_length=0`` builds no embedder. ``trajectory_summary_steps`` K > 0 gives the embedder
+a summary (the trajectory at K steps -> one vector, :mod:`.trajectory_embedder`) that is added to
+the timestep embedding, the input of every block's adaptive norms: a second path for the
+trajectory that does not share cross-attention with the text (issue 22).
 
 Temporal positions are native by default: diffusers' ``CosmosRotaryPosEmbed`` stretches them
 by 24 / fps whenever ``fps`` is passed (diffusers issue #14768), but the released
@@ -67,6 +70,7 @@ class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
         trajectory_feature_shift: list[float] | None = None,
         trajectory_feature_scale: list[float] | None = None,
         rope_fps_modulation: bool = False,
+        trajectory_summary_steps: int = 0,
         # the parent's options for Cosmos 2.5 / Transfer, accepted so configs round-trip;
         # from_stock refuses such models
         use_crossattn_projection: bool = False,
@@ -100,14 +104,21 @@ class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
                                 trajectory_feature_dim=trajectory_feature_dim,
                                 trajectory_feature_shift=trajectory_feature_shift,
                                 trajectory_feature_scale=trajectory_feature_scale,
-                                rope_fps_modulation=rope_fps_modulation)
+                                rope_fps_modulation=rope_fps_modulation,
+                                trajectory_summary_steps=trajectory_summary_steps)
+        if trajectory_summary_steps and not trajectory_length:
+            raise AnchorDreamError("a trajectory summary needs the trajectory embedder (trajectory_length > 0)")
         self.trajectory_embedder = (
             TrajectoryEmbedder(trajectory_feature_dim, trajectory_length, text_embed_dim,
-                               shift=trajectory_feature_shift, scale=trajectory_feature_scale)
+                               shift=trajectory_feature_shift, scale=trajectory_feature_scale,
+                               summary_steps=trajectory_summary_steps,
+                               summary_dim=num_attention_heads * attention_head_dim if trajectory_summary_steps else 0)
             if trajectory_length > 0 else None)
         self._init_anchor_weights()
         self._frames_per_token = 1   # set by forward for the timestep embedding (see the module's note)
+        self._summary = None         # set by forward: the trajectory summary (B, width), or None
         self.time_embed.register_forward_pre_hook(self._token_timesteps)
+        self.time_embed.register_forward_hook(self._add_summary)
 
     def _token_timesteps(self, module, args):
         """The time embedding's pre-hook: B*F per-frame timesteps -> B*F/p per token frame."""
@@ -116,6 +127,15 @@ class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
             return None
         hidden, timestep = args
         return hidden, timestep.reshape(-1, p).amax(1)
+
+    def _add_summary(self, module, args, output):
+        """The time embedding's hook: the trajectory summary added to the embedded timestep
+        (B or B*frames rows, one summary per sample)."""
+        if self._summary is None:
+            return None
+        temb, embedded = output
+        summary = self._summary.to(embedded.dtype).repeat_interleave(embedded.shape[0] // self._summary.shape[0], 0)
+        return temb, embedded + summary
 
     @property
     def latent_channels(self) -> int:
@@ -196,6 +216,13 @@ class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
                                        "generate without a trajectory")
             tokens = self.trajectory_embedder(trajectory, trajectory_mask).to(encoder_hidden_states.dtype)
             encoder_hidden_states = torch.cat([encoder_hidden_states, tokens], dim=1)
+            self._summary = self.trajectory_embedder.summarise(trajectory, trajectory_mask)
+        try:
+            return self._forward(hidden_states, timestep, encoder_hidden_states, fps, **kwargs)
+        finally:
+            self._summary = None
+
+    def _forward(self, hidden_states, timestep, encoder_hidden_states, fps, **kwargs):
         # the parent's rotary embedding takes fps=None as unscaled positions
         fps = fps if self.config.rope_fps_modulation else None
         p_t = self.config.patch_size[0]

@@ -181,6 +181,11 @@ def test_init_then_train_full_then_generate_from_the_trained_folder(train_folder
     assert init([str(manifest), str(train_folder / "scratch"), *INIT_ARGS]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "exists" in err[0]
+    # a summary is part of the trajectory conditioning: refused without it, before any work
+    assert init([str(manifest), str(train_folder / "no_such"), *INIT_ARGS, "--no-trajectory",
+                 "--trajectory-summary", "4"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--trajectory-summary" in err[0] and not (train_folder / "no_such").exists()
 
 
 def test_full_training_resumed_matches_one_that_never_stopped(tmp_path, pairs, autoencoder):
@@ -230,6 +235,27 @@ def test_ablation_folders_load_and_train_a_step(tmp_path, pairs, autoencoder, ab
     moved = {n for n, p in zip(trainer.names, trainer.trainable) if not torch.equal(p, before[n])}
     assert moved == set(before)   # the zero trajectory embedder too: it has gradients
     assert load_pipeline(tmp_path / "out" / "model").transformer.config.anchor_channels == config.anchor_channels
+
+
+def test_a_trajectory_summary_trains_from_its_zero_start_and_is_saved_with_the_model(tmp_path, pairs, autoencoder):
+    """Its last layer starts at zero, so the first step moves only that one; the second, the
+    first layer too (its gradient goes through the last). The trained folder loads it back.
+    (The default ``opening`` features: 9 values a step.)"""
+    from anchordream_cosmos.loading import load_pipeline
+    from anchordream_cosmos.scratch import build_scratch_model
+
+    model = build_scratch_model(tmp_path / "model", autoencoder, **TINY, trajectory_summary=4)
+    summary = load_pipeline(model).transformer.trajectory_embedder.summary
+    assert summary[0].in_features == 4 * 9 and summary[2].out_features == 32 and not summary[2].weight.any()
+    trainer = trainer_for(model, tmp_path / "out", pairs, 2)
+    names = [n for n in trainer.names if ".summary." in n]
+    assert len(names) == 4
+    before = {n: p.detach().clone() for n, p in zip(trainer.names, trainer.trainable)}
+    trainer.run()
+    after = dict(zip(trainer.names, trainer.trainable))
+    assert all(not torch.equal(after[n], before[n]) for n in names)
+    saved = load_pipeline(tmp_path / "out" / "model").transformer.trajectory_embedder.summary
+    assert torch.equal(saved[2].weight, after[next(n for n in names if n.endswith("summary.2.weight"))].detach())
 
 
 def test_a_temporal_patch_gives_each_token_its_noisiest_frame_and_trains_and_generates(tmp_path, pairs, autoencoder,

@@ -107,3 +107,67 @@ def test_another_feature_mode_gets_a_new_unstandardised_embedder():
     set_embedder_mode(model, "opening", "zero")
     assert model.trajectory_embedder.config.shift is None and model.config.trajectory_feature_shift is None
     assert model.config.trajectory_feature_dim == 9
+
+
+def test_a_summary_reads_the_real_rows_at_evenly_spaced_steps_and_starts_at_zero():
+    rng = np.random.default_rng(2)
+    shift, scale = rng.normal(size=11).tolist(), rng.uniform(0.5, 2, 11).tolist()
+    emb = _embedder(shift=shift, scale=scale, summary_steps=3, summary_dim=8)
+    features = torch.from_numpy(rng.normal(size=(2, 4, 11)).astype(np.float32))
+    mask = torch.tensor([[1.0, 1.0, 1.0, 0.0], [1.0, 1.0, 1.0, 1.0]])
+    assert torch.equal(emb.summarise(features, mask), torch.zeros(2, 8))   # its last layer starts at zero
+    torch.nn.init.normal_(emb.summary[2].weight, generator=torch.Generator().manual_seed(3))
+    z = (features - torch.tensor(shift)) / torch.tensor(scale)
+    picked = torch.stack([z[0, [0, 1, 2]], z[1, [0, 2, 3]]])   # 3 real rows: all; 4: first, round(1.5), last
+    torch.testing.assert_close(emb.summarise(features, mask), emb.summary(picked.flatten(1)))
+    moved = features.clone()
+    moved[0, 3] = 5.0   # a padded row is not read
+    torch.testing.assert_close(emb.summarise(moved, mask), emb.summarise(features, mask))
+    assert _embedder().summarise(features, mask) is None
+    with pytest.raises(AnchorDreamError, match="step count and a width"):
+        _embedder(summary_steps=3)
+
+
+@pytest.mark.parametrize("temporal_patch", [1, 2])
+def test_a_summary_conditions_each_sample_through_the_timestep_embedding(temporal_patch):
+    """Zero at the start (the model is the one without it); once trained, two trajectories give
+    two outputs although the tokens are still zero, and a batch of two samples with per-frame
+    noise levels gives each the output it gets alone (each sample's summary on its own frames)."""
+    from anchordream_cosmos.transformer import AnchoredCosmosTransformer3DModel
+
+    torch.manual_seed(0)
+    model = AnchoredCosmosTransformer3DModel(
+        in_channels=9, out_channels=4, num_attention_heads=2, attention_head_dim=16, num_layers=1,
+        text_embed_dim=16, adaln_lora_dim=4, anchor_channels=4, trajectory_length=4, trajectory_feature_dim=11,
+        patch_size=(temporal_patch, 2, 2), trajectory_summary_steps=2).eval()
+    assert model.trajectory_embedder.summary[0].in_features == 22 and model.trajectory_embedder.summary[2].out_features == 32
+    g = torch.Generator().manual_seed(1)
+    latents, anchor = torch.randn(2, 4, 2, 8, 8, generator=g), torch.randn(2, 4, 2, 8, 8, generator=g)
+    text, traj = torch.randn(2, 3, 16, generator=g), torch.randn(2, 4, 11, generator=g)
+    mask = torch.ones(2, 4)
+    timestep = torch.tensor([[0.3, 0.5], [0.7, 0.9]]).view(2, 1, 2, 1, 1)   # per latent frame
+
+    def run(i, trajectory=traj):
+        b = len(range(2)[i])
+        with torch.no_grad():
+            return model(latents[i], timestep[i], text[i], anchor_latents=anchor[i], trajectory=trajectory[i],
+                         trajectory_mask=mask[i], condition_mask=torch.zeros(b, 1, 2, 8, 8),
+                         padding_mask=torch.zeros(1, 1, 8, 8), return_dict=False)[0]
+
+    other = traj.flip(0)
+    torch.testing.assert_close(run(slice(0, 1), other), run(slice(0, 1)), rtol=0, atol=0)
+    torch.nn.init.normal_(model.trajectory_embedder.summary[2].weight, std=0.5, generator=g)
+    assert (run(slice(0, 1), other) - run(slice(0, 1))).abs().max() > 1e-3
+    both = run(slice(0, 2))
+    torch.testing.assert_close(both[:1], run(slice(0, 1)), rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(both[1:], run(slice(1, 2)), rtol=1e-4, atol=1e-5)
+    assert model._summary is None   # cleared after each call
+
+
+def test_a_summary_needs_the_trajectory_embedder():
+    from anchordream_cosmos.transformer import AnchoredCosmosTransformer3DModel
+
+    with pytest.raises(AnchorDreamError, match="trajectory_length > 0"):
+        AnchoredCosmosTransformer3DModel(in_channels=9, out_channels=4, num_attention_heads=2, attention_head_dim=16,
+                                         num_layers=1, text_embed_dim=16, adaln_lora_dim=4, anchor_channels=4,
+                                         trajectory_length=0, trajectory_summary_steps=2)
