@@ -86,7 +86,7 @@ def config(args) -> dict:
     if args.reduced:
         return {"seeds": 1, "per_seed": 1, "more_seeds": 1, "size": 64, "every": 4, "steps": 2, "batch": 2,
                 "save_every": 1, "episodes": 1, "videos": 1, "max_seconds": 2.0, "model": None,
-                "denoise": 1, "placement_range": 0.1}
+                "denoise": 1, "placement_range": 0.1, "serial": True}
     return {"seeds": args.seeds, "per_seed": args.per_seed, "more_seeds": args.more_seeds, "size": 96, "every": 4,
             "steps": args.steps, "batch": args.batch, "save_every": max(args.steps // 4, 1),
             "episodes": args.episodes, "videos": args.videos, "max_seconds": 15.0,
@@ -124,6 +124,8 @@ def manifest(out: Path, c: dict, *, episodes: list[int] | None) -> dict:
     m["cameras"][0]["calibration"] = str(out / "seed" / "cameras" / "agentview.yaml")
     m["backbone"]["params"]["max_sequence_length"] = MAX_TEXT
     m["backbone"]["generation"]["steps"] = c["denoise"]
+    if c.get("serial"):   # a few jobs: spawning workers (each importing torch) would cost more than it saves
+        m["execution"] = {"executor": "serial"}
     m["output"] = {"path": str(out / "synthesis"), "params": {"include_seeds": True, "rewrite_seeds": True}}
     return m
 

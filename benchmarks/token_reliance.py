@@ -35,18 +35,20 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.batches < 1:
         parser.error(f"--batches must be 1 or more, got {args.batches}")
-    from anchordream.config import load_manifest
     from anchordream.errors import AnchorDreamError
-    from anchordream.stages import RunContext
-    from anchordream_cosmos.training import build_trainer
-    from anchordream_cosmos.training.token_reliance import token_reliance
 
     try:
+        # the paths first: a wrong one is told before the seconds of importing torch and diffusers
         if not args.manifest.is_file():
             raise AnchorDreamError(f"no manifest at {args.manifest}; give a train manifest's path")
         if args.model is not None and not (args.model / "model_index.json").is_file():
             raise AnchorDreamError(f"--model {args.model} is not a model folder (no model_index.json); give a "
                                    "training's train.output/model")
+        from anchordream.config import load_manifest
+        from anchordream.stages import RunContext
+        from anchordream_cosmos.training import build_trainer
+        from anchordream_cosmos.training.token_reliance import token_reliance
+
         manifest = load_manifest(args.manifest)
         if manifest.train is None:
             raise AnchorDreamError(f"{args.manifest} has no train: section; give the model's training manifest")

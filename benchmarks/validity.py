@@ -91,13 +91,15 @@ def config(args) -> dict:
     if args.reduced:
         return {"seeds": 2, "per_seed": 1, "truth_per_seed": 1, "size": 64, "every": 4, "evaluate": 2, "steps": 2, "batch": 1,
                 "window": 9, "denoise": 2, "model": ["--layers", "1", "--heads", "2", "--head-dim", "16", "--transformer-patch", "4"],
-                "checkpoint_every": 1, "first_window_share": args.first_window_share}
+                "checkpoint_every": 1, "first_window_share": args.first_window_share, "serial": True,
+                "summary": ["--trajectory-summary", str(args.trajectory_summary)] if args.trajectory_summary else []}
     return {"seeds": args.seeds, "per_seed": args.per_seed, "truth_per_seed": args.truth_per_seed, "size": 96, "every": 4, "evaluate": args.evaluate,
             "steps": args.steps, "batch": args.batch, "window": args.window, "denoise": args.denoise,
             "model": ["--layers", str(args.layers), "--heads", str(args.heads), "--head-dim", str(args.head_dim),
                       "--transformer-patch", str(args.transformer_patch), "--temporal-patch", str(args.temporal_patch),
                       "--trajectory-features", args.trajectory_features,
                       *(["--raw-trajectory-features"] if args.raw_trajectory_features else [])],
+            "summary": ["--trajectory-summary", str(args.trajectory_summary)] if args.trajectory_summary else [],
             "checkpoint_every": 100, "object_weight": args.object_weight, "first_window_share": args.first_window_share}
 
 
@@ -114,6 +116,8 @@ def manifest(out: Path, c: dict, row: str | None, *, model: Path | None) -> dict
     m["output"]["path"] = str(out / "expansion")
     m["backbone"]["params"]["max_sequence_length"] = MAX_TEXT
     m["backbone"]["generation"].update(window=c["window"], steps=c["denoise"])
+    if c.get("serial"):   # a few jobs: spawning workers (each importing torch) would cost more than it saves
+        m["execution"] = {"executor": "serial"}
     if model is None:
         del m["backbone"]["model"]
     if row is not None:
@@ -144,13 +148,65 @@ def write_manifest(path: Path, content: dict) -> Path:
 
 
 def run(cmd: list, logfile: Path) -> None:
-    """A project command, its output appended to ``logfile``; its failure stops the benchmark."""
+    """A command, its output appended to ``logfile``; its failure stops the benchmark.
+
+    The project's own commands (console scripts named anchordream*) run in this process: their
+    entry point, the function the script calls, with the same arguments and the process's
+    output (file descriptors 1 and 2) sent to the log, so torch, diffusers and MuJoCo are imported
+    once rather than once per stage (about 20 s each on a 2-core machine). Anything else
+    (lerobot-train) runs as a subprocess."""
     log(" ".join(map(str, cmd)) + f"  (log {logfile})")
+    argv = [str(c) for c in cmd]
+    entry = _own_entry_point(Path(argv[0]).name)
     with open(logfile, "a") as f:
-        code = subprocess.call([str(c) for c in cmd], stdout=f, stderr=subprocess.STDOUT)
+        if entry is None:
+            code = subprocess.call(argv, stdout=f, stderr=subprocess.STDOUT)
+        else:
+            code = _call_in_process(entry, argv[1:], f)
     if code:
         tail = logfile.read_text().strip().splitlines()[-5:]
         raise SystemExit(f"{cmd[0]} failed (exit {code}):\n" + "\n".join(tail))
+
+
+def _own_entry_point(name: str):
+    if not name.startswith("anchordream"):
+        return None
+    from importlib.metadata import entry_points
+
+    found = entry_points(group="console_scripts", name=name)
+    return next(iter(found)).load() if found else None
+
+
+def _call_in_process(main, argv: list[str], log_file) -> int:
+    """``main(argv)`` as its console script would run it, fds 1 and 2 on ``log_file``: its exit
+    code (a SystemExit's, or 1 with the traceback logged for an exception)."""
+    import gc
+    import traceback
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    os.dup2(log_file.fileno(), 1)
+    os.dup2(log_file.fileno(), 2)
+    try:
+        code = main(argv) or 0
+    except SystemExit as exc:   # sys.exit(n), or sys.exit("message")
+        code = exc.code or 0
+        if not isinstance(code, int):
+            print(code, file=sys.stderr)
+            code = 1
+    except Exception:
+        traceback.print_exc()
+        code = 1
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        os.close(saved[0])
+        os.close(saved[1])
+        gc.collect()   # a training's model and optimiser before the next stage's
+    return code
 
 
 # -- stages --------------------------------------------------------------------------------
@@ -201,7 +257,9 @@ def train_row(out: Path, c: dict, row: str) -> dict:
     init = folder / "init"
     if not (init / "model_index.json").is_file():
         path = write_manifest(folder / "init.yaml", manifest(out, c, None, model=None))
-        run([BIN / "anchordream-cosmos-init", path, init, *c["model"], *INIT_FLAGS[row]], folder / "init.log")
+        summary = c.get("summary", []) if row != "no_trajectory" else []   # part of the trajectory input
+        run([BIN / "anchordream-cosmos-init", path, init, *c["model"], *summary, *INIT_FLAGS[row]],
+            folder / "init.log")
     path = write_manifest(folder / "train.yaml", manifest(out, c, row, model=init))
     model = folder / "train" / "model"
     loss = folder / "train" / "loss.json"
@@ -579,6 +637,8 @@ def model_line(c: dict, out: Path, full: dict | None = None) -> str:
     if config.get("trajectory_length"):
         line += (f", trajectory tokens of {feature_mode(config['trajectory_feature_dim'])} features, "
                  + ("standardised" if config.get("trajectory_feature_shift") else "raw"))
+        if config.get("trajectory_summary_steps"):
+            line += f", and a summary of {config['trajectory_summary_steps']} steps in the timestep embedding"
     if full and full.get("given"):
         return line + "; given (--full-model), trained with its own settings"
     weight = c.get("object_weight") or 0
@@ -661,6 +721,9 @@ def main(argv=None) -> int:
                              "Lift model's: opening, with --raw-trajectory-features)")
     parser.add_argument("--raw-trajectory-features", action="store_true",
                         help="trajectory features not standardised by the seeds' mean and spread")
+    parser.add_argument("--trajectory-summary", type=int, default=0, metavar="STEPS",
+                        help="anchordream-cosmos-init's flag: the trajectory at this many steps also added, as one "
+                             "vector, to the timestep embedding (0: tokens only)")
     parser.add_argument("--denoise", type=int, default=20, help="denoising steps per window")
     parser.add_argument("--window", type=int, default=17,
                         help="frames a training sample and a generated window hold (17: 3.4 s at 5 fps)")

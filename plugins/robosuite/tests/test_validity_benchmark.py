@@ -27,9 +27,10 @@ SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "validity.py"
 
 
 def _run(out: Path, *args: str) -> subprocess.CompletedProcess:
-    # every sitting trains the generation's first window for half its samples (issue 22's option)
+    # every sitting trains the generation's first window for half its samples, and gives the models
+    # with trajectory tokens a summary in the timestep embedding (issue 22's options)
     return subprocess.run([sys.executable, str(SCRIPT), "--reduced", "--out", str(out), "--first-window-share", "0.5",
-                           *args], capture_output=True,
+                           "--trajectory-summary", "4", *args], capture_output=True,
                           text=True, timeout=900, env={**os.environ, "ANCHORDREAM_PROGRESS": "0"})
 
 
@@ -51,8 +52,13 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
     assert "| full model (render + trajectory + text) |" in report and "## Goals" in report
     assert "trajectory tokens of rotation_6d features, standardised" in report   # anchordream-cosmos-init's default
     assert "50% of samples the generation's first window" in report
+    assert "a summary of 4 steps in the timestep embedding" in report
     trained = yaml.safe_load((out / "models" / "full" / "train.yaml").read_text())
     assert trained["train"]["params"]["first_window_share"] == 0.5
+    built = {row: json.loads((out / "models" / row / "init" / "transformer" / "config.json").read_text())
+             for row in ("full", "no_render", "no_trajectory")}
+    assert {row: (b["trajectory_length"], b["trajectory_summary_steps"]) for row, b in built.items()} == {
+        "full": (64, 4), "no_render": (64, 4), "no_trajectory": (0, 0)}
     # the ablations against the full model, trajectory by trajectory
     assert "## What each input adds" in report and "| trained without trajectory tokens |" in report
     assert all(len(rows[name]["per"]["grasp_cm"]) == len(rows["full"]["curves"]) for name in rows)
