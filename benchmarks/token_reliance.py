@@ -6,7 +6,9 @@ next seed episode's tokens (its own first window's), the same latents, noise and
 (:func:`anchordream_cosmos.training.token_reliance.token_reliance`). Prints the mean losses,
 their paired difference with a bootstrap 95% interval, its share of the loss and on how many
 batches another trajectory's tokens made it worse; a model that ignores its tokens prints a
-difference of exactly 0. Minutes on a CPU, against most of an hour for the tokens-swapped
+difference of exactly 0. With object masks (``train.params.object_weight``) the same on the
+objects' latent positions alone: where the tokens place the cube, swapping them costs most there.
+Minutes on a CPU, against most of an hour for the tokens-swapped
 generation that benchmarks/validity.py measures the same question with.
 
     .venv/bin/python benchmarks/token_reliance.py TRAIN_MANIFEST [--model FOLDER] [--batches 60] [--json OUT]
@@ -73,6 +75,12 @@ def main(argv=None) -> int:
           f"own trajectory tokens, {sum(figures['other']) / len(figures['other']):.4f} with another's: "
           f"{figures['difference']:+.4f} [{figures['low']:+.4f}, {figures['high']:+.4f}] "
           f"({figures['relative']:+.2%}), worse on {figures['worse']} of {figures['batches']} batches")
+    if "objects" in figures:
+        cube = figures["objects"]
+        print(f"on the objects' latent positions alone: {sum(cube['own']) / len(cube['own']):.4f} with its own, "
+              f"{sum(cube['other']) / len(cube['other']):.4f} with another's: {cube['difference']:+.4f} "
+              f"[{cube['low']:+.4f}, {cube['high']:+.4f}] ({cube['relative']:+.2%}), worse on {cube['worse']} "
+              f"of {figures['batches']} batches")
     if args.json:
         args.json.write_text(json.dumps(figures, indent=1))
     return 0

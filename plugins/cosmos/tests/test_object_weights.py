@@ -107,3 +107,34 @@ def test_without_robot_masks_it_says_what_to_do_and_off_it_changes_no_checkpoint
     assert "object_weight" not in settings.resumable_fields()["params"]
     on = TrainSettings(**{**settings.__dict__, "params": TrainParams(mode="full", object_weight=2.0)})
     assert on.resumable_fields()["params"]["object_weight"] == 2.0
+
+
+def test_token_reliance_also_measures_the_objects_positions_alone(tmp_path, model):
+    """Its error on the objects' positions is what the loss's object weight multiplies: the loss
+    is linear in the weight, with the slope that error times the objects' share of positions."""
+    from anchordream_cosmos.training.objective import denoising_loss, predicted_velocity
+    from anchordream_cosmos.training.token_reliance import FIRST_STEP, token_reliance
+
+    episodes = [scene_episode(i, xy) for i, xy in enumerate(CUBES)]
+    for i, episode in enumerate(episodes):
+        episode.features[:] = i / len(episodes)   # trajectories told apart by their features
+    trainer = trainer_for(model, tmp_path / "out", episodes, 1, window=8, object_weight=9.0)
+    embedder = trainer.transformer.trajectory_embedder
+    with torch.no_grad():
+        embedder.proj.weight.copy_(torch.randn(embedder.proj.weight.shape, generator=torch.Generator().manual_seed(0)))
+    figures = token_reliance(trainer, 2)
+    cube = figures["objects"]
+    assert all(a != b for a, b in zip(cube["own"], cube["other"])) and cube["low"] <= cube["difference"] <= cube["high"]
+
+    trained = trainer.settings.params
+    trainer.settings.params = first = trained.model_copy(update={"first_window_share": 1.0, "text_dropout": 0.0,
+                                                                  "trajectory_dropout": 0.0})
+    batch = trainer.sample_batch(FIRST_STEP)
+    with torch.no_grad():
+        predicted = predicted_velocity(trainer, batch)
+    trainer.settings.params = trained
+    light, heavy = (float(denoising_loss(*predicted, first.model_copy(update={"object_weight": w}),
+                                         trainer.pipe.sigma_data, batch.objects)) for w in (0.0, 9.0))
+    share = float((batch.objects * (1 - predicted[4])).expand_as(predicted[0]).mean())
+    assert figures["own"][0] == pytest.approx(heavy, rel=1e-5)
+    assert cube["own"][0] == pytest.approx((heavy - light) / 9.0 / share, rel=1e-4)

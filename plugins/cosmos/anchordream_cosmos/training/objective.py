@@ -88,6 +88,13 @@ def denoising_loss(velocity: torch.Tensor, x0: torch.Tensor, noise: torch.Tensor
 
 def velocity_loss(trainer, batch: Batch) -> torch.Tensor:
     """The objective on one batch: the transformer's velocity against ``eps - x0`` at the batch's sigmas."""
+    return denoising_loss(*predicted_velocity(trainer, batch), trainer.settings.params, trainer.pipe.sigma_data,
+                          batch.objects.to(trainer.device) if batch.objects is not None else None)
+
+
+def predicted_velocity(trainer, batch: Batch) -> tuple[torch.Tensor, ...]:
+    """The transformer's velocity on ``batch`` and what the loss compares it with: ``(velocity,
+    x0, noise, sigma, indicator)``, the first five arguments of :func:`denoising_loss`."""
     device = trainer.device
     x0 = batch.x0.to(device)
     anchor = batch.anchor.to(device) if batch.anchor is not None else None
@@ -113,6 +120,4 @@ def velocity_loss(trainer, batch: Batch) -> torch.Tensor:
             anchor_latents=anchor, trajectory=trajectory, trajectory_mask=trajectory_mask,
             fps=batch.fps, condition_mask=condition_mask, padding_mask=padding_mask,
             return_dict=False)[0].float()
-    objects = batch.objects.to(device) if batch.objects is not None else None
-    return denoising_loss(velocity, x0, noise, sigma, indicator, trainer.settings.params, trainer.pipe.sigma_data,
-                          objects)
+    return velocity, x0, noise, sigma, indicator

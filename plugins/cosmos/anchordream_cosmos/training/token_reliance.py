@@ -8,6 +8,11 @@ that ignores its tokens scores the same both ways, to the bit; the paired differ
 batches, says how much of the first window's loss the tokens explain. It takes forward passes only, a few minutes on a CPU where generating the same
 question's videos takes most of an hour, and it reads the training seeds: a model that does
 not use its tokens there will not use them on held-out trajectories.
+
+With object masks (``train.params.object_weight``), the same two losses are also taken on the
+objects' latent positions alone (their mean weighted error there): where a model reads the
+trajectory to place the cube, another trajectory costs most there; a share no larger than the
+whole window's says the tokens carry something else.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from anchordream.errors import AnchorDreamError
 from anchordream.generation import Window
 
 from .batches import trajectory_tokens
-from .objective import velocity_loss
+from .objective import denoising_loss, predicted_velocity, velocity_weight
 
 #: batches drawn from steps no training run of a few thousand steps reaches
 FIRST_STEP = 1_000_000
@@ -41,23 +46,44 @@ def token_reliance(trainer, batches: int, first_step: int = FIRST_STEP) -> dict:
     trainer.model.eval()
     first = Window(0, 0, trainer.settings.window, 0)
     order = {ep.id: i for i, ep in enumerate(trainer.episodes)}
-    own, other = [], []
+    own, other = [], []   # per batch: (loss, error on the objects' positions or None)
     try:
         for step in range(first_step, first_step + batches):
             batch = trainer.sample_batch(step)
             with torch.no_grad():
-                own.append(float(velocity_loss(trainer, batch)))
+                own.append(_losses(trainer, batch))
                 others = [trainer.episodes[(order[id] + 1) % len(order)] for id in batch.episodes]
                 tokens = [trajectory_tokens(trainer, ep, first) for ep in others]
                 batch.trajectory = torch.stack([torch.from_numpy(t) for t, _ in tokens])
                 batch.trajectory_mask = torch.stack([torch.from_numpy(m) for _, m in tokens])
-                other.append(float(velocity_loss(trainer, batch)))
+                other.append(_losses(trainer, batch))
     finally:
         trainer.settings.params = saved
+    figures = {"batches": batches, **_paired([o[0] for o in own], [o[0] for o in other])}
+    if own[0][1] is not None:
+        figures["objects"] = _paired([o[1] for o in own], [o[1] for o in other])
+    return figures
+
+
+def _losses(trainer, batch) -> tuple[float, float | None]:
+    """The batch's loss as trained, and its weighted squared error averaged over the objects'
+    latent positions alone (None without object masks)."""
+    velocity, x0, noise, sigma, indicator = predicted = predicted_velocity(trainer, batch)
+    params = trainer.settings.params
+    objects = batch.objects.to(trainer.device) if batch.objects is not None else None
+    loss = float(denoising_loss(*predicted, params, trainer.pipe.sigma_data, objects))
+    if objects is None:
+        return loss, None
+    weight = velocity_weight(sigma, params.loss_weighting, trainer.pipe.sigma_data).view(-1, 1, 1, 1, 1)
+    error = (velocity - (noise - x0)) ** 2 * (1 - indicator) * weight
+    where = (objects * (1 - indicator)).expand_as(error)
+    return loss, float(params.loss_scale * (error * where).sum() / where.sum().clamp(min=1e-8))
+
+
+def _paired(own: list[float], other: list[float]) -> dict:
     own, other = np.asarray(own), np.asarray(other)
     difference = other - own
     means = np.random.default_rng(0).choice(difference, (2000, len(difference))).mean(1)
-    return {"batches": batches, "own": own.tolist(), "other": other.tolist(), "difference": float(difference.mean()),
+    return {"own": own.tolist(), "other": other.tolist(), "difference": float(difference.mean()),
             "low": float(np.percentile(means, 2.5)), "high": float(np.percentile(means, 97.5)),
             "relative": float(difference.mean() / own.mean()), "worse": int((difference > 0).sum())}
-
