@@ -37,12 +37,13 @@ if "PYTEST_XDIST_WORKER_COUNT" in os.environ:
 #: test folders whose modules are one unit of work: robosuite's share one session recording;
 #: Ray's run long (a local Ray each)
 GROUPED = {"plugins/robosuite/tests/": "robosuite", "plugins/ray/tests/": "ray"}
-#: the units that run for minutes (seconds of test time, ``--durations=0`` on the 2-core machine,
-#: 2026-12-23), started first, longest first. xdist's own order (the units with the most tests
+#: the units that run for minutes (seconds of test time on the 2-core machine: 2026-12-23, the
+#: benchmarks' re-measured 2026-12-24 after their stages moved into one process), started first,
+#: longest first. xdist's own order (the units with the most tests
 #: first) started the one-test benchmark units last, and one worker then ran the validity
 #: benchmark alone for 6 minutes at the end while the other idled (1754 s for 1329 s of work a
 #: worker). A unit not named here is short and goes after these in collection order.
-LONG_UNITS = {"robosuite": 425, "policy": 412, "validity": 383, "ray": 276}
+LONG_UNITS = {"robosuite": 425, "policy": 317, "ray": 276, "validity": 229}
 
 
 def pytest_configure(config):
