@@ -171,3 +171,19 @@ def test_a_summary_needs_the_trajectory_embedder():
         AnchoredCosmosTransformer3DModel(in_channels=9, out_channels=4, num_attention_heads=2, attention_head_dim=16,
                                          num_layers=1, text_embed_dim=16, adaln_lora_dim=4, anchor_channels=4,
                                          trajectory_length=0, trajectory_summary_steps=2)
+
+
+def test_a_model_with_a_summary_keeps_its_feature_mode():
+    """The summary's input width is the mode's: another mode is refused in one line, not rebuilt."""
+    from anchordream_cosmos.trajectory_embedder import set_embedder_mode
+    from anchordream_cosmos.transformer import AnchoredCosmosTransformer3DModel
+
+    model = AnchoredCosmosTransformer3DModel(
+        in_channels=9, out_channels=4, num_attention_heads=2, attention_head_dim=16, num_layers=1,
+        text_embed_dim=16, adaln_lora_dim=4, anchor_channels=4, trajectory_length=4, trajectory_feature_dim=11,
+        trajectory_summary_steps=2)
+    with pytest.raises(AnchorDreamError, match="summary trained on 'rotation_6d'"):
+        set_embedder_mode(model, "opening", "zero")
+    assert model.trajectory_embedder.mode == "rotation_6d" and model.trajectory_embedder.summary is not None
+    set_embedder_mode(model, "rotation_6d", "bias")   # the same mode: only the padding changes
+    assert model.trajectory_embedder.config.padding == "bias" and model.trajectory_embedder.summary is not None

@@ -80,10 +80,16 @@ def denoising_loss(velocity: torch.Tensor, x0: torch.Tensor, noise: torch.Tensor
     score zero; with ``objects`` (B, 1, f, h, w) in [0, 1], those positions weigh
     ``1 + params.object_weight``."""
     weight = velocity_weight(sigma, params.loss_weighting, sigma_data).to(velocity.dtype).view(-1, 1, 1, 1, 1)
-    error = (velocity - (noise - x0)) ** 2 * (1 - indicator)
+    error = squared_error(velocity, x0, noise, indicator)
     if objects is not None:
         error = error * (1 + params.object_weight * objects.to(error.dtype))
     return params.loss_scale * (weight * error).mean()
+
+
+def squared_error(velocity: torch.Tensor, x0: torch.Tensor, noise: torch.Tensor,
+                  indicator: torch.Tensor) -> torch.Tensor:
+    """Per element: the velocity's squared error against ``eps - x0``, zero on conditioning frames."""
+    return (velocity - (noise - x0)) ** 2 * (1 - indicator)
 
 
 def velocity_loss(trainer, batch: Batch) -> torch.Tensor:

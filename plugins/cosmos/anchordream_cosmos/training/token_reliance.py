@@ -24,7 +24,7 @@ from anchordream.errors import AnchorDreamError
 from anchordream.generation import Window
 
 from .batches import trajectory_tokens
-from .objective import denoising_loss, predicted_velocity, velocity_weight
+from .objective import denoising_loss, predicted_velocity, squared_error, velocity_weight
 
 #: batches drawn from steps no training run of a few thousand steps reaches
 FIRST_STEP = 1_000_000
@@ -75,7 +75,7 @@ def _losses(trainer, batch) -> tuple[float, float | None]:
     if objects is None:
         return loss, None
     weight = velocity_weight(sigma, params.loss_weighting, trainer.pipe.sigma_data).view(-1, 1, 1, 1, 1)
-    error = (velocity - (noise - x0)) ** 2 * (1 - indicator) * weight
+    error = weight * squared_error(velocity, x0, noise, indicator)
     where = (objects * (1 - indicator)).expand_as(error)
     return loss, float(params.loss_scale * (error * where).sum() / where.sum().clamp(min=1e-8))
 
