@@ -11,7 +11,9 @@ bool, depth (T, H, W) float32 in metres along the optical axis (0 where there is
 and, when asked for (``segmentation=True``) and the engine gives it, per-link segmentation
 (T, H, W) int16 indexing :attr:`RenderResult.link_names` (-1 for background). Without it
 the mask is where the depth is non-zero: only the robot is drawn, so that needs no extra
-pass, while segmentation costs MuJoCo a second one.
+pass, while segmentation costs MuJoCo a second one. With ``key_state_ghost`` the RGB also
+shows, faintly, the robot at its next grasp or release (:mod:`anchordream.key_state_ghost`);
+the mask, depth and segmentation stay the robot's own.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from .camera import CameraSpec
 from .errors import AnchorDreamError
+from .key_state_ghost import draw_ghost, next_event_frames
 from .trajectory import Trajectory
 
 RGB = tuple[int, int, int]
@@ -80,6 +83,9 @@ class RendererParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
     background: tuple[int, int, int] = Field((0, 0, 0), description="background RGB, 0-255")
     segmentation: bool = Field(False, description="also return per-link segmentation (slower)")
+    key_state_ghost: float = Field(0.0, ge=0, le=1, description=(
+        "draw the robot at its next grasp or release, in blue at this share of its grey level, "
+        "where the robot is not (anchordream.key_state_ghost); 0: no ghost"))
 
 
 class Renderer(ABC):
@@ -88,9 +94,13 @@ class Renderer(ABC):
     name = "renderer"
     Params = RendererParams
 
-    def __init__(self, embodiment, background: RGB = (0, 0, 0), segmentation: bool = False):
+    def __init__(self, embodiment, background: RGB = (0, 0, 0), segmentation: bool = False,
+                 key_state_ghost: float = 0.0):
         if any(not 0 <= c <= 255 for c in background) or len(background) != 3:
             raise AnchorDreamError(f"{self.name}: background must be 3 values in 0-255, got {background}")
+        if not 0 <= key_state_ghost <= 1:
+            raise AnchorDreamError(f"{self.name}: key_state_ghost must be in [0, 1] (0: none), got {key_state_ghost}")
+        self.key_state_ghost = key_state_ghost
         self.embodiment = embodiment
         self.background = np.asarray(background, dtype=np.uint8)
         self.segmentation = segmentation
@@ -213,4 +223,8 @@ class Renderer(ABC):
                     np.greater(out.depth[t], 0, out=out.mask[t])
                 if not background_black:
                     out.rgb[t][~out.mask[t]] = self.background
+        if self.key_state_ghost:
+            events = next_event_frames(openings)
+            for out in outputs.values():
+                draw_ghost(out.rgb, out.mask, events, self.key_state_ghost, self.background)
         return RenderResult(outputs, list(self.link_names), fps, self.name)

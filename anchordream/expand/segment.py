@@ -13,9 +13,9 @@ drag the held object along the table), a place keeps its descent, and a release 
 retreat of the open gripper. Each segment covers at least ``approach`` seconds before its
 event and ``retreat`` after, and ends halfway to the next event at the latest.
 
-Events are found with hysteresis on the opening, normalised by the demo's own stroke (the
-opening range it uses): closed below ``close_at``, open again above ``open_at``, each state
-held at least ``min_frames``. A demo whose gripper never closes falls back to one subtask at
+Events are found with hysteresis on the opening (:func:`anchordream.gripper.gripper_events`),
+normalised by the demo's own stroke (the opening range it uses): closed below ``close_at``,
+open again above ``open_at``, each state held at least ``min_frames``. A demo whose gripper never closes falls back to one subtask at
 its lowest TCP point, and says so in the report.
 """
 
@@ -25,6 +25,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import AnchorDreamError
+from ..gripper import CLOSE_AT, MIN_FRAMES, MIN_STROKE, OPEN_AT, gripper_events
 from ..trajectory import KeyState, Segment, Trajectory
 from .base import ExpandContext
 from .poses import object_frame, tcp_path
@@ -40,10 +41,10 @@ class KeyStateSpec(BaseModel):
 
 class SegmentParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    close_at: float = Field(0.4, gt=0, lt=1, description="closed below this fraction of the stroke")
-    open_at: float = Field(0.6, gt=0, lt=1, description="open again above this fraction")
-    min_frames: int = Field(3, ge=1, description="frames a gripper state must last to count")
-    min_stroke: float = Field(0.005, gt=0, description="metres of opening change that count as closing")
+    close_at: float = Field(CLOSE_AT, gt=0, lt=1, description="closed below this fraction of the stroke")
+    open_at: float = Field(OPEN_AT, gt=0, lt=1, description="open again above this fraction")
+    min_frames: int = Field(MIN_FRAMES, ge=1, description="frames a gripper state must last to count")
+    min_stroke: float = Field(MIN_STROKE, gt=0, description="metres of opening change that count as closing")
     approach: float = Field(1.0, gt=0, description="seconds before an event that follow its object")
     retreat: float = Field(0.5, ge=0, description="seconds after an event that follow its object")
     leave_height: float = Field(0.05, gt=0, description="metres above its height at the event that "
@@ -58,30 +59,6 @@ class SegmentParams(BaseModel):
         if self.open_at <= self.close_at:
             raise ValueError(f"open_at ({self.open_at}) must be above close_at ({self.close_at})")
         return self
-
-
-def gripper_events(opening: np.ndarray, close_at: float, open_at: float, min_frames: int,
-                   min_stroke: float) -> list[tuple[int, str]]:
-    """(frame, "grasp" | "release") where the debounced gripper state changes."""
-    lo, hi = float(opening.min()), float(opening.max())
-    if hi - lo < min_stroke:
-        return []
-    level = (opening - lo) / (hi - lo)
-    state = "open" if level[0] >= close_at else "closed"
-    events: list[tuple[int, str]] = []
-    candidate, since = None, 0
-    for t, v in enumerate(level):
-        target = "closed" if (state == "open" and v < close_at) else \
-                 "open" if (state == "closed" and v > open_at) else None
-        if target is None:
-            candidate = None
-            continue
-        if candidate != target:
-            candidate, since = target, t
-        if t - since + 1 >= min_frames:
-            events.append((since, "grasp" if target == "closed" else "release"))
-            state, candidate = target, None
-    return events
 
 
 class SegmentOperator:

@@ -98,8 +98,8 @@ def _track(renderer) -> None:
 class MujocoRenderer(Renderer):
     name = "mujoco"
 
-    def __init__(self, embodiment, background=(0, 0, 0), segmentation: bool = False):
-        super().__init__(embodiment, background, segmentation)
+    def __init__(self, embodiment, background=(0, 0, 0), segmentation: bool = False, key_state_ghost: float = 0.0):
+        super().__init__(embodiment, background, segmentation, key_state_ghost)
         path = embodiment.mjcf_path
         try:
             self.model = load_model(Path(path))

@@ -74,8 +74,8 @@ def view_matrix(T_base_camera: np.ndarray) -> np.ndarray:
 class PybulletRenderer(Renderer):
     name = "pybullet"
 
-    def __init__(self, embodiment, background=(0, 0, 0), segmentation: bool = False):
-        super().__init__(embodiment, background, segmentation)
+    def __init__(self, embodiment, background=(0, 0, 0), segmentation: bool = False, key_state_ghost: float = 0.0):
+        super().__init__(embodiment, background, segmentation, key_state_ghost)
         self._client = pybullet.connect(pybullet.DIRECT)
         c = self._client
         path = embodiment.urdf_path
