@@ -70,8 +70,9 @@ def anchordream_register_backbones(register):
     robot-only render, a prompt, a trajectory and generation settings. ``embodiment`` is the
     run's robot (its FK gives the trajectory features); a backbone that needs it and got
     none says so when given a trajectory. Its ``params`` model may define
-    ``check_run(self, frame_shape, window) -> list[str]``: the problems the backbone will
-    meet with tiled frames of ``frame_shape`` (height, width) in windows of ``window`` frames,
+    ``check_run(self, frame_shape, window, render=None) -> list[str]``: the problems the backbone will
+    meet with tiled frames of ``frame_shape`` (height, width) in windows of ``window`` frames
+    rendered with the renderer parameters ``render`` (the manifest's, or None where unknown),
     found from configuration files only (no weights, no heavy imports); ``anchordream
     validate`` and the pipeline report each as one line before any work
     (``anchordream.config.run_checks``). The factory may also offer a classmethod

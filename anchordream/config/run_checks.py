@@ -5,11 +5,14 @@ the model (minutes at 2B). A backbone that can tell from its configuration files
 through its parameter model, the light object that ``validate`` already builds (no hook, no
 heavy import). The contract, for the ``params`` model a backbone registers:
 
-    def check_run(self, frame_shape: tuple[int, int], window: int) -> list[str]
+    def check_run(self, frame_shape: tuple[int, int], window: int,
+                  render: Mapping[str, Any] | None = None) -> list[str]
 
 returns the problems the backbone will meet generating frames of ``frame_shape`` (height,
 width of the tiled frame: every camera's view, tiled by ``backbone.generation.tile_mode``)
-in windows of ``window`` frames, one line each, empty when it will run. It reads
+in windows of ``window`` frames from renders made with the renderer parameters ``render``
+(the manifest's ``render.params``; None where no manifest says how the render was made),
+one line each, empty when it will run. It reads
 configuration files only: no weights, no torch. A model without ``check_run`` is not asked.
 
 A ``consistency.segmenter`` that holds no trained segmenter is found here too, before the
@@ -29,7 +32,7 @@ from .yaml_lines import line_for
 
 
 def backbone_problems(component, params: Mapping[str, Any], frame_shape: tuple[int, int],
-                      window: int) -> list[str]:
+                      window: int, render: Mapping[str, Any] | None = None) -> list[str]:
     """The problems the backbone ``component`` reports for this run (see the module docstring).
 
     Parameters that fail the backbone's own model are not this check's to report: building
@@ -41,7 +44,7 @@ def backbone_problems(component, params: Mapping[str, Any], frame_shape: tuple[i
         validated = component.params_model().model_validate(dict(params))
     except ValidationError:
         return []
-    return list(validated.check_run(tuple(frame_shape), window))
+    return list(validated.check_run(tuple(frame_shape), window, render))
 
 
 def run_errors(manifest: Manifest, frame_shape: Callable[[], tuple[int, int]],
@@ -56,7 +59,7 @@ def run_errors(manifest: Manifest, frame_shape: Callable[[], tuple[int, int]],
     return [ManifestError(file, "backbone", f"backbone {manifest.backbone.name!r}: {problem}",
                           line_for(lines, ("backbone",)))
             for problem in backbone_problems(component, manifest.backbone_params(), frame_shape(),
-                                             manifest.backbone.generation.window)]
+                                             manifest.backbone.generation.window, dict(manifest.render.params))]
 
 
 def _checks_runs(component) -> bool:

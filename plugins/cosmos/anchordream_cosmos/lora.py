@@ -4,7 +4,8 @@ An adapter folder holds:
 - ``adapter_config.json``: rank, alpha, target modules, the fingerprint of the base model
   it was trained on (an adapter for another base is refused by name), and the trajectory
   embedder's feature mode and padding (absent in older folders: ``opening`` and ``zero``),
-  which loading the folder gives the model, since its embedder was trained with them;
+  which loading the folder gives the model, since its embedder was trained with them, and
+  the key-state ghost of the renders it was trained on (absent: 0, none);
 - ``lora.safetensors``: the LoRA matrices (PEFT state dict, adapter name stripped);
 - ``modules.safetensors``: the modules trained in full, the expanded patch embedding and
   the trajectory embedder.
@@ -45,9 +46,11 @@ FIELDS = {
     "base_fingerprint": ("the base model's fingerprint", lambda v: isinstance(v, str) and len(v) > 0),
 }
 #: optional fields, with the value a folder without them was written with
-TRAJECTORY_FIELDS = {
+OPTIONAL_FIELDS = {
     "trajectory_features": ("opening", f"one of {sorted(FEATURE_MODES)}", lambda v: v in FEATURE_MODES),
     "trajectory_padding": ("zero", f"one of {list(PADDINGS)}", lambda v: v in PADDINGS),
+    # the renders it was trained on (anchordream.key_state_ghost; model_folder.render_problems)
+    "render_key_state_ghost": (0.0, "a number in [0, 1]", lambda v: type(v) in (int, float) and 0 <= v <= 1),
 }
 #: the architecture fields :func:`base_fingerprint` covers
 FINGERPRINT_KEYS = ("num_attention_heads", "attention_head_dim", "num_layers", "text_embed_dim", "out_channels",
@@ -102,7 +105,8 @@ def save_adapter(transformer, folder: str | Path, *, name: str = "default", fing
                                              "trajectory_padding": embedder.config.padding}
         atomic.write_json(tmp / "adapter_config.json", {
             "format": FORMAT, "rank": config.r, "alpha": config.lora_alpha,
-            "target_modules": sorted(config.target_modules), "base_fingerprint": fingerprint, **modes})
+            "target_modules": sorted(config.target_modules), "base_fingerprint": fingerprint, **modes,
+            "render_key_state_ghost": float(transformer.config.get("render_key_state_ghost", 0.0))})
     return folder
 
 
@@ -185,7 +189,7 @@ def read_adapter_config(folder: Path) -> dict:
         if not valid(meta[key]):
             raise AnchorDreamError(f"{path}: {key} is {meta[key]!r}, not {what}; retrain the adapter or "
                                    "copy it again")
-    for key, (default, what, valid) in TRAJECTORY_FIELDS.items():
+    for key, (default, what, valid) in OPTIONAL_FIELDS.items():
         meta.setdefault(key, default)
         if not valid(meta[key]):
             raise AnchorDreamError(f"{path}: {key} is {meta[key]!r}, not {what}; retrain the adapter or "

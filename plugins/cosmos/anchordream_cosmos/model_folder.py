@@ -185,6 +185,32 @@ def run_problems(folder: str | Path, frame_shape: tuple[int, int], window: int) 
         return [str(exc)]
 
 
+def render_problems(folder: str | Path, render: Mapping[str, Any], adapters: list[Path] = ()) -> list[str]:
+    """The renderer's parameters ``render`` against the renders the model in ``folder`` (with
+    ``adapters``: the first one, whose trained modules take the render) was trained on, its
+    ``render_key_state_ghost``: a model trained on ghosted renders paints from a plain one what it
+    learnt the ghost to mean, and the other way round."""
+    try:
+        config = ModelFolder.read(folder).transformer
+    except AnchorDreamError:
+        return []   # the folder's own problem, which run_problems reports
+    if adapters:   # read here, light: loading the adapter checks the rest of its config
+        try:
+            adapter = json.loads((Path(adapters[0]) / "adapter_config.json").read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            return []
+        trained = float(adapter.get("render_key_state_ghost", 0.0)) if isinstance(adapter, dict) else 0.0
+    elif config.get("anchor_channels"):
+        trained = float(config.get("render_key_state_ghost", 0.0))
+    else:
+        return []   # a stock model takes no render
+    given = float(render.get("key_state_ghost", 0.0))
+    if trained == given:
+        return []
+    return [f"this model was trained on renders with render.params.key_state_ghost {trained:g}, but the manifest "
+            f"renders with {given:g}: set render.params.key_state_ghost: {trained:g} (or train a model on these renders)"]
+
+
 def _config(path: Path) -> dict:
     try:
         config = json.loads(path.read_text(encoding="utf-8"))

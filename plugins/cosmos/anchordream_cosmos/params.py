@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import importlib.util
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from .model_folder import run_problems
+from .model_folder import render_problems, run_problems
 
 GUARDRAIL_MISSING = (
     "backbone.params.safety_checker is guardrail (the default) but cosmos_guardrail is not installed: "
@@ -56,8 +57,11 @@ class CosmosParams(BaseModel):
         "guardrail", description="guardrail: NVIDIA's Cosmos guardrail (package cosmos_guardrail) checks each "
         "prompt and generated video, as the stock Cosmos pipeline does; none: no check (read the README first)")
 
-    def check_run(self, frame_shape: tuple[int, int], window: int) -> list[str]:
+    def check_run(self, frame_shape: tuple[int, int], window: int,
+                  render: Mapping[str, Any] | None = None) -> list[str]:
         """The safety checker's package, the model folder's shape, then the frame size and window
-        against its configs (JSON only; the run-check contract of ``anchordream.config.run_checks``)."""
+        against its configs, and the manifest's renderer parameters ``render`` against the renders
+        the model was trained on (JSON only; the run-check contract of ``anchordream.config.run_checks``)."""
         problems = [GUARDRAIL_MISSING] if guardrail_missing(self.safety_checker) else []
-        return problems + run_problems(self.model, frame_shape, window)
+        problems += run_problems(self.model, frame_shape, window)
+        return problems + (render_problems(self.model, render, self.lora) if render is not None else [])

@@ -14,6 +14,11 @@ a summary (the trajectory at K steps -> one vector, :mod:`.trajectory_embedder`)
 the timestep embedding, the input of every block's adaptive norms: a second path for the
 trajectory that does not share cross-attention with the text (issue 22).
 
+``render_key_state_ghost`` records the renders a model was trained on: the renderer's
+``key_state_ghost`` (:mod:`anchordream.key_state_ghost`; 0, none, for every model not trained
+here), set by the trainer from its manifest, so that a run rendering otherwise is refused
+before any work (:func:`.model_folder.render_problems`).
+
 Temporal positions are native by default: diffusers' ``CosmosRotaryPosEmbed`` stretches them
 by 24 / fps whenever ``fps`` is passed (diffusers issue #14768), but the released
 Cosmos-Predict2 checkpoints were trained with ``rope_enable_fps_modulation=False``, so at 15
@@ -71,6 +76,7 @@ class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
         trajectory_feature_scale: list[float] | None = None,
         rope_fps_modulation: bool = False,
         trajectory_summary_steps: int = 0,
+        render_key_state_ghost: float = 0.0,
         # the parent's options for Cosmos 2.5 / Transfer, accepted so configs round-trip;
         # from_stock refuses such models
         use_crossattn_projection: bool = False,
@@ -105,7 +111,8 @@ class AnchoredCosmosTransformer3DModel(CosmosTransformer3DModel):
                                 trajectory_feature_shift=trajectory_feature_shift,
                                 trajectory_feature_scale=trajectory_feature_scale,
                                 rope_fps_modulation=rope_fps_modulation,
-                                trajectory_summary_steps=trajectory_summary_steps)
+                                trajectory_summary_steps=trajectory_summary_steps,
+                                render_key_state_ghost=render_key_state_ghost)
         if trajectory_summary_steps and not trajectory_length:
             raise AnchorDreamError("a trajectory summary needs the trajectory embedder (trajectory_length > 0)")
         self.trajectory_embedder = (

@@ -82,6 +82,27 @@ def test_lora_adapter_round_trips_and_merges(stock_model, arm, trained_adapter):
     assert np.abs(_generate(merged).astype(int) - expected.astype(int)).max() <= 1
 
 
+def test_an_adapter_says_which_renders_it_was_trained_on_and_a_run_rendering_otherwise_is_refused(
+        stock_model, trained_adapter):
+    import json
+
+    from anchordream_cosmos.params import CosmosParams
+
+    backbone, folder = trained_adapter
+    assert json.loads((folder / "adapter_config.json").read_text())["render_key_state_ghost"] == 0.0
+    params = CosmosParams(model=stock_model, lora=[folder], safety_checker="none")
+    assert params.check_run((32, 32), 9, {}) == []
+    [problem] = params.check_run((32, 32), 9, {"key_state_ghost": 0.6})
+    assert "key_state_ghost 0, but the manifest renders with 0.6" in problem
+    backbone.transformer.register_to_config(render_key_state_ghost=0.6)   # as the trainer records a ghosted run
+    from anchordream_cosmos.lora import save_adapter
+
+    ghosted = save_adapter(backbone.transformer, folder.parent / "ghosted", fingerprint=backbone.fingerprint)
+    ghosted_params = CosmosParams(model=stock_model, lora=[ghosted], safety_checker="none")
+    assert ghosted_params.check_run((32, 32), 9, {"key_state_ghost": 0.6}) == []
+    assert "set render.params.key_state_ghost: 0.6" in ghosted_params.check_run((32, 32), 9, {})[0]
+
+
 def test_several_adapters_weighted(stock_model, arm, trained_adapter):
     _, folder = trained_adapter
     both = _backbone(stock_model, arm, lora=[folder, folder], lora_weights=[0.5, 0.5])

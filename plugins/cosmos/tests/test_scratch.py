@@ -15,6 +15,7 @@ import shutil
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from anchordream.cli import main
 from anchordream.errors import AnchorDreamError
@@ -175,6 +176,30 @@ def test_init_then_train_full_then_generate_from_the_trained_folder(train_folder
     np.testing.assert_allclose(trained_config["trajectory_feature_shift"], shift)
     trained = generate(out / "model")
     assert trained.shape == (TRAIN_WINDOW, 32, 32, 3) and trained.dtype == np.uint8
+    # trained on plain renders, and says so: a run that renders with the key-state ghost is refused
+    from anchordream_cosmos.params import CosmosParams
+
+    assert trained_config["render_key_state_ghost"] == 0.0
+    assert CosmosParams(model=out / "model", safety_checker="none").check_run((32, 32), TRAIN_WINDOW, {}) == []
+    [problem] = CosmosParams(model=out / "model", safety_checker="none").check_run(
+        (32, 32), TRAIN_WINDOW, {"key_state_ghost": 0.5})
+    assert "trained on renders with render.params.key_state_ghost 0" in problem
+    # trained on ghosted renders: the published model records them, and the manifest's run check holds it
+    ghosted = train_manifest(train_folder, "ghost_run", model="scratch", steps=2, mode="full")
+    data = yaml.safe_load(ghosted.read_text())
+    data["render"]["params"] = {"key_state_ghost": 0.5}
+    ghosted.write_text(yaml.safe_dump(data))
+    assert main(["train", str(ghosted)]) == 0
+    config = json.loads((train_folder / "ghost_run" / "model" / "transformer" / "config.json").read_text())
+    assert config["render_key_state_ghost"] == 0.5
+    from anchordream.config import check_run, load_manifest
+    from anchordream.errors import ManifestErrors
+
+    data["backbone"]["model"] = "ghost_run/model"
+    del data["render"]["params"]
+    ghosted.write_text(yaml.safe_dump(data))
+    with pytest.raises(ManifestErrors, match="set render.params.key_state_ghost: 0.5"):
+        check_run(load_manifest(ghosted), lambda: (32, 32))
     assert not np.array_equal(trained, generate(train_folder / "scratch"))
 
     capsys.readouterr()

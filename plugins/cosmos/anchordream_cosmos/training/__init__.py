@@ -79,6 +79,9 @@ def build_trainer(run, *, restart: bool = False) -> CosmosTrainer:
         rope_fps_modulation=backbone_params.rope_fps_modulation,
         safety_checker="none",   # training generates no video: nothing to check
         text_cache=backbone_params.text_cache or train.output / "text_cache")
+    if backbone.transformer.config.anchor_channels:   # the renders it learns from, kept in what it publishes
+        backbone.transformer.register_to_config(
+            render_key_state_ghost=float(manifest.render.params.get("key_state_ghost", 0.0)))
     # the features the model's embedder takes (a released RoboCasa model's are finger_joints)
     embedder = backbone.transformer.trajectory_embedder
     episodes = training_pairs(run, embedder.mode if embedder is not None else "opening")
