@@ -16,6 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -89,8 +90,31 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
     assert len(list((out / "generated").glob("shuffled_trajectory-given-*/*.safetensors"))) == len(rows["full"]["curves"])
     assert not list((out / "generated").glob("shuffled-given-*"))
     assert "shuffled" not in json.loads((out / "results.json").read_text())["results"]
+    # the trained model trained on from (--init-model) on renders with the key-state ghost: no new
+    # init, its own folder, a model that records its renders, its renders and videos kept apart
+    trained_model = out / "models" / "full" / "train" / "model"
+    ghosted = _run(out, "--rows", "full", "--init-model", str(trained_model), "--swaps", "tokens",
+                   "--key-state-ghost", "0.5")
+    assert ghosted.returncode == 0, ghosted.stdout[-2000:] + ghosted.stderr[-2000:]
+    assert "anchordream train" in ghosted.stdout and "anchordream-cosmos-init" not in ghosted.stdout
+    [folder] = (out / "models").glob("full-from*-ghost0.5")
+    assert yaml.safe_load((folder / "train.yaml").read_text())["backbone"]["model"] == str(trained_model)
+    config = json.loads((folder / "train" / "model" / "transformer" / "config.json").read_text())
+    assert config["render_key_state_ghost"] == 0.5
+    report = (out / "report.md").read_text()
+    assert "key-state ghost" in report and "--init-model" in report
+    assert len(list((out / "generated").glob("full-step2-from*-ghost0.5/*.safetensors"))) == len(rows["full"]["curves"])
+    from safetensors.numpy import load_file
+
+    for drawn in (out / "renders-ghost0.5").glob("*.safetensors"):
+        plain, ghost = (load_file(str(f))["frames"] for f in (out / "renders" / drawn.name, drawn))
+        np.testing.assert_array_equal(plain[..., 3], ghost[..., 3])   # the robot's mask is its own
+        changed = (plain != ghost).any(axis=-1)
+        assert changed.any() and (ghost[changed][:, :2] == 0).all()   # the ghost, in blue, before the grasp
     missing = _run(out, "--rows", "full", "--full-model", str(tmp_path / "nowhere"))
     assert missing.returncode != 0 and "--full-model" in missing.stderr and "Traceback" not in missing.stderr
+    missing = _run(out, "--rows", "full", "--init-model", str(tmp_path / "nowhere"))
+    assert missing.returncode != 0 and "--init-model" in missing.stderr and "Traceback" not in missing.stderr
 
 
 def test_a_paired_comparison_gives_the_shift_between_rows_and_counts_a_lost_cube_at_30_cm():
