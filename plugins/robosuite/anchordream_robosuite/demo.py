@@ -49,13 +49,22 @@ def manifest(model: Path | None, per_seed: int, table_height: float) -> dict:
             {"name": "segment"}, {"name": "perturb_keystates", "params": {"range": 0.10, "objects": ["object0"]}},
             {"name": "stitch"}, {"name": "ik"}, {"name": "retime"},
             {"name": "feasibility", "params": {"table_height": table_height}}]},
-        "render": {"renderer": "mujoco"},
+        "render": {"renderer": "mujoco", **({"params": {"key_state_ghost": ghost}} if (ghost := trained_ghost(model)) else {})},
         "backbone": {"name": "cosmos", "model": str(model) if model else None, "params": {"device": "cpu", "safety_checker": "none",
                                                                    "max_sequence_length": 64},
                      "generation": {"window": 9, "steps": 20, "guidance": 1.0, "condition_frames": 1, "seed": 0}},
         "output": {"path": "output"},
         "execution": {"executor": "process", "workers": 2},
     }
+
+
+def trained_ghost(model: Path | None) -> float:
+    """The key-state ghost of the renders ``model`` was trained on (its transformer config's
+    ``render_key_state_ghost``; 0 for none, or for no model yet): the demo renders as its model learnt."""
+    config = Path(model) / "transformer" / "config.json" if model else None
+    if config is None or not config.is_file():
+        return 0.0
+    return float(json.loads(config.read_text(encoding="utf-8")).get("render_key_state_ghost", 0.0))
 
 
 def prepare(out: Path, *, seeds: int, per_seed: int, console) -> Path:

@@ -41,3 +41,24 @@ def test_every_folder_of_the_committed_model_is_package_data():
     folders = {p.parent for p in model_folder().rglob("*") if p.is_file() and "__pycache__" not in p.parts}
     needed = {".".join(("anchordream_robosuite", *f.relative_to(package_dir).parts)) for f in folders}
     assert needed and all(declared.get(name) == ["*"] for name in needed), sorted(needed - set(declared))
+
+
+def test_the_demo_manifest_renders_as_its_model_was_trained(tmp_path):
+    """A model trained on ghosted renders (its transformer config says so) gets a manifest that
+    draws the ghost; the committed model's, and a manifest without a model yet, draw none."""
+    import json
+    import shutil
+
+    from anchordream.config import parse_manifest
+    from anchordream_robosuite.demo import manifest, model_folder
+
+    committed = manifest(model_folder(), 1, 0.8)
+    assert "params" not in committed["render"]
+    ghosted = tmp_path / "model"
+    shutil.copytree(model_folder(), ghosted)
+    config = ghosted / "transformer" / "config.json"
+    config.write_text(json.dumps({**json.loads(config.read_text()), "render_key_state_ghost": 0.6}))
+    m = manifest(ghosted, 1, 0.8)
+    assert m["render"]["params"] == {"key_state_ghost": 0.6}
+    assert manifest(None, 1, 0.8)["render"] == {"renderer": "mujoco"}
+    assert parse_manifest(m, check_files=False).render.params["key_state_ghost"] == 0.6
