@@ -137,8 +137,7 @@ def manifest(out: Path, c: dict, row: str | None, *, model: Path | None) -> dict
     m["output"]["path"] = str(out / "expansion")
     m["backbone"]["params"]["max_sequence_length"] = MAX_TEXT
     m["backbone"]["generation"].update(window=c["window"], steps=c["denoise"])
-    if render_params(c):
-        m["render"]["params"] = render_params(c)
+    m["render"]["params"] = render_params(c)   # this run's, whatever the model it starts from was trained on
     if c.get("serial"):   # a few jobs: spawning workers (each importing torch) would cost more than it saves
         m["execution"] = {"executor": "serial"}
     if model is None:
@@ -484,7 +483,8 @@ def measure(videos: dict, evaluated: list[dict], trajectories: dict, drawn: dict
             "found": float(np.mean(found)), "robot_psnr": float(np.mean(robot_psnr)),
             "frame_psnr": float(np.mean(frame_psnr)), "curves": [c.tolist() for c in curves],
             # per trajectory, in evaluation order: what the paired comparisons of rows are made of
-            "per": {"first_cm": per["first"][1], "grasp_cm": per["grasp"][1], "robot_psnr": robot_psnr}}
+            "per": {"first_cm": per["first"][1], "grasp_cm": per["grasp"][1], "end_cm": per["end"][1],
+                    "robot_psnr": robot_psnr}}
     return results
 
 
@@ -839,7 +839,8 @@ def main(argv=None) -> int:
         if name != "truth":
             contact_sheet(out / f"sheet_{name}.png", name, videos, evaluated, drawn)
     plots(out, results, trained)
-    (out / "results.json").write_text(json.dumps({"config": c, "results": results, "detector": detector,
+    (out / "results.json").write_text(json.dumps({"config": c, "evaluated": [e["id"] for e in evaluated],
+                                                  "results": results, "detector": detector,
                                                   "trained": {k: {**v, "model": str(v["model"])} for k, v in trained.items()},
                                                   "expansion": {k: expansion[k] for k in ("generated", "accepted", "rejected")},
                                                   "timings": timings}, indent=1, default=float))

@@ -133,3 +133,29 @@ def test_a_paired_comparison_gives_the_shift_between_rows_and_counts_a_lost_cube
     partly = validity.paired_effect([1.0, float("inf"), 9.0], [2.0, 3.0, 4.0])   # found on two: -1 and +5
     assert (partly["found_median"], partly["found_n"]) == (2.0, 2)
     assert validity.paired_effect([float("nan")], [1.0])["n"] == 0
+
+
+def test_two_runs_are_compared_trajectory_by_trajectory_and_other_trajectories_are_refused(tmp_path):
+    compare = SCRIPT.with_name("validity_compare.py")
+
+    def results(path, shift, ids):
+        per = {"first_cm": [1.0 + shift, 2.0 + shift, 3.0 + shift], "grasp_cm": [1.0, float("inf"), 2.0],
+               "end_cm": [4.0, 4.0, 4.0], "robot_psnr": [12.0 + shift, 12.0, 12.0]}
+        path.write_text(json.dumps({"evaluated": ids, "results": {"full": {"per": per}}}))
+        return path
+
+    base = results(tmp_path / "base.json", 0.0, ["a", "b", "c"])
+    other = results(tmp_path / "other.json", 1.5, ["a", "b", "c"])
+    done = subprocess.run([sys.executable, str(compare), str(base), str(other), "--labels", "plain", "ghosted"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "ghosted minus plain" in done.stdout
+    row = next(line for line in done.stdout.splitlines() if line.startswith("| full |"))
+    # every first frame 1.5 cm worse; the grasp the same (a lost cube on both); the end the same
+    assert "+1.5 [+1.5, +1.5] cm, worse on 3 of 3" in row and "+0.0 [+0.0, +0.0] cm, worse on 0 of 3" in row
+    assert row.endswith("| +0.5 dB |")
+    elsewhere = results(tmp_path / "elsewhere.json", 0.0, ["a", "b", "d"])
+    refused = subprocess.run([sys.executable, str(compare), str(base), str(elsewhere)],
+                             capture_output=True, text=True, timeout=120)
+    assert refused.returncode != 0 and "different trajectories" in refused.stderr
+    assert "Traceback" not in refused.stderr
