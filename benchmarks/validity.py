@@ -497,7 +497,8 @@ def paired_effect(row: list[float], full: list[float], *, draws: int = 4000, see
     per-trajectory differences (a lost cube counted at ``LOST_CM``), a bootstrap 95% interval of
     that median over trajectories, and on how many trajectories ``row`` is worse; ``found``: the
     median difference where both rows show a cube (no lost one counted), and on how many."""
-    raw = np.asarray(row, float) - np.asarray(full, float)
+    with np.errstate(invalid="ignore"):   # lost in both: inf - inf, not a difference
+        raw = np.asarray(row, float) - np.asarray(full, float)
     both = raw[np.isfinite(raw)]
     found = {"found_median": float(np.median(both)) if len(both) else float("nan"), "found_n": int(len(both))}
     a, b = (np.where(np.isinf(x), LOST_CM, np.asarray(x, float)) for x in (row, full))

@@ -67,7 +67,8 @@ def compare(base: dict, other: dict, base_row: str, rows: list[str], paired_effe
 
 
 def markdown(table: list[dict], label: str, base_label: str) -> str:
-    lines = [f"Paired over the same trajectories ({label} minus {base_label}; a lost cube counts 30 cm):", "",
+    lines = [f"Paired over the same trajectories ({label} minus {base_label}; a lost cube counts 30 cm, a cube lost in both "
+             "counts 0; then the median over the trajectories where both show a cube):", "",
              "| row | " + " | ".join(name for _, name in KEYS) + " | robot PSNR |",
              "|---|" + "---|" * (len(KEYS) + 1)]
     for entry in table:
@@ -75,7 +76,9 @@ def markdown(table: list[dict], label: str, base_label: str) -> str:
         for key, _ in KEYS:
             e = entry["effects"].get(key)
             cells.append("" if e is None or not e["n"] else
-                         f"{e['median']:+.1f} [{e['low']:+.1f}, {e['high']:+.1f}] cm, worse on {e['worse']} of {e['n']}")
+                         f"{e['median']:+.1f} [{e['low']:+.1f}, {e['high']:+.1f}] cm, worse on {e['worse']} of {e['n']}"
+                         + (f"; {e['found_median']:+.1f} where both show the cube ({e['found_n']})"
+                            if e["found_n"] else "; no cube in both"))
         lines.append(f"| {entry['row']} | " + " | ".join(cells) + f" | {entry['robot_psnr']:+.1f} dB |")
     return "\n".join(lines)
 
