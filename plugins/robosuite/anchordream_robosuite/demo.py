@@ -6,9 +6,11 @@ at 96x96, 5 fps), writes a manifest beside them and hands it to the demo command
 expand -> render -> generate -> write. The model is the one committed in ``models/lift``:
 trained from scratch on this CPU by ``benchmarks/validity.py`` (its README says the command),
 a linear patch autoencoder and a 6-block anchored Cosmos transformer (transformer patch 2,
-9-frame windows, the cube's latent positions weighted up in the loss): it paints the scene, the
-robot where the render puts it and, coarsely, a red cube at the gripper (6 cm off at the grasp;
-its README and ``docs/validity/report.md`` have the figures).
+9-frame windows, the cube's latent positions weighted up in the loss, then trained on with the
+key-state ghost in its renders): it paints the scene, the robot where the render puts it and,
+coarsely, a red cube where the gripper will take it (4.3 cm off at the first frame, 2.5 cm at
+the grasp; its README and ``docs/validity/report.md`` have the figures). The manifest renders as
+the model was trained (:func:`trained_ghost`).
 """
 
 from __future__ import annotations

@@ -44,21 +44,22 @@ def test_every_folder_of_the_committed_model_is_package_data():
 
 
 def test_the_demo_manifest_renders_as_its_model_was_trained(tmp_path):
-    """A model trained on ghosted renders (its transformer config says so) gets a manifest that
-    draws the ghost; the committed model's, and a manifest without a model yet, draw none."""
+    """A model trained on ghosted renders (its transformer config says so, as the committed one's
+    does) gets a manifest that draws its ghost; a model trained on plain renders, and a manifest
+    without a model yet, draw none."""
     import json
     import shutil
 
     from anchordream.config import parse_manifest
     from anchordream_robosuite.demo import manifest, model_folder
 
+    config = json.loads((model_folder() / "transformer" / "config.json").read_text())
     committed = manifest(model_folder(), 1, 0.8)
-    assert "params" not in committed["render"]
-    ghosted = tmp_path / "model"
-    shutil.copytree(model_folder(), ghosted)
-    config = ghosted / "transformer" / "config.json"
-    config.write_text(json.dumps({**json.loads(config.read_text()), "render_key_state_ghost": 0.6}))
-    m = manifest(ghosted, 1, 0.8)
-    assert m["render"]["params"] == {"key_state_ghost": 0.6}
+    assert committed["render"]["params"] == {"key_state_ghost": config["render_key_state_ghost"]} == {
+        "key_state_ghost": 0.6}
+    assert parse_manifest(committed, check_files=False).render.params["key_state_ghost"] == 0.6
+    plain = tmp_path / "model"
+    shutil.copytree(model_folder(), plain)
+    (plain / "transformer" / "config.json").write_text(json.dumps({**config, "render_key_state_ghost": 0.0}))
+    assert manifest(plain, 1, 0.8)["render"] == {"renderer": "mujoco"}
     assert manifest(None, 1, 0.8)["render"] == {"renderer": "mujoco"}
-    assert parse_manifest(m, check_files=False).render.params["key_state_ghost"] == 0.6
