@@ -112,11 +112,15 @@ def render_params(c: dict) -> dict:
     return {"key_state_ghost": c["ghost"]} if c.get("ghost") else {}
 
 
+def ghost_suffix(c: dict) -> str:
+    """What names this run's renders apart from plain ones (and so its models and videos)."""
+    return f"-ghost{c['ghost']:g}" if c.get("ghost") else ""
+
+
 def variant(c: dict, row: str) -> str:
     """What sets a row's model apart from the plain from-scratch one: the model it was trained on
     from (--init-model, the full row only) and the ghost of its renders; '' for neither."""
-    start = f"-from{c['init_digest']}" if c.get("init") and row == "full" else ""
-    return start + (f"-ghost{c['ghost']:g}" if c.get("ghost") else "")
+    return (f"-from{c['init_digest']}" if c.get("init") and row == "full" else "") + ghost_suffix(c)
 
 
 def row_folder(out: Path, c: dict, row: str) -> Path:
@@ -345,7 +349,7 @@ def renders(out: Path, c: dict, evaluated: list[dict], trajectories: dict, cam) 
     robot = anchordream.embodiment("panda")
     params = render_params(c)
     renderer = anchordream.renderer("mujoco", robot, **params)
-    folder = out / ("renders" + (f"-ghost{c['ghost']:g}" if params else ""))
+    folder = out / f"renders{ghost_suffix(c)}"
     result = {}
     try:
         for e in evaluated:

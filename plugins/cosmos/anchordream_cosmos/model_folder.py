@@ -185,27 +185,33 @@ def run_problems(folder: str | Path, frame_shape: tuple[int, int], window: int) 
         return [str(exc)]
 
 
-def render_problems(folder: str | Path, render: Mapping[str, Any], adapters: list[Path] = ()) -> list[str]:
-    """The renderer's parameters ``render`` against the renders the model in ``folder`` (with
-    ``adapters``: the first one, whose trained modules take the render) was trained on, its
-    ``render_key_state_ghost``: a model trained on ghosted renders paints from a plain one what it
-    learnt the ghost to mean, and the other way round."""
+def trained_key_state_ghost(folder: str | Path, adapters: list[Path] = ()) -> float | None:
+    """The key-state ghost of the renders the model in ``folder`` (with ``adapters``: the first
+    one, whose trained modules take the render) was trained on, its ``render_key_state_ghost``
+    (absent: 0); None for a model that takes no render, or a folder or adapter that cannot be
+    read (their own problems, which loading reports). JSON only."""
     try:
         config = ModelFolder.read(folder).transformer
     except AnchorDreamError:
-        return []   # the folder's own problem, which run_problems reports
+        return None
     if adapters:   # read here, light: loading the adapter checks the rest of its config
         try:
             adapter = json.loads((Path(adapters[0]) / "adapter_config.json").read_text())
         except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-            return []
-        trained = float(adapter.get("render_key_state_ghost", 0.0)) if isinstance(adapter, dict) else 0.0
-    elif config.get("anchor_channels"):
-        trained = float(config.get("render_key_state_ghost", 0.0))
-    else:
-        return []   # a stock model takes no render
+            return None
+        return float(adapter.get("render_key_state_ghost", 0.0)) if isinstance(adapter, dict) else None
+    if not config.get("anchor_channels"):
+        return None   # a stock model takes no render
+    return float(config.get("render_key_state_ghost", 0.0))
+
+
+def render_problems(folder: str | Path, render: Mapping[str, Any], adapters: list[Path] = ()) -> list[str]:
+    """The renderer's parameters ``render`` against the renders the model was trained on
+    (:func:`trained_key_state_ghost`): a model trained on ghosted renders paints from a plain one
+    what it learnt the ghost to mean, and the other way round."""
+    trained = trained_key_state_ghost(folder, adapters)
     given = float(render.get("key_state_ghost", 0.0))
-    if trained == given:
+    if trained is None or trained == given:
         return []
     return [f"this model was trained on renders with render.params.key_state_ghost {trained:g}, but the manifest "
             f"renders with {given:g}: set render.params.key_state_ghost: {trained:g} (or train a model on these renders)"]

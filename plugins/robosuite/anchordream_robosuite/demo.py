@@ -61,12 +61,13 @@ def manifest(model: Path | None, per_seed: int, table_height: float) -> dict:
 
 
 def trained_ghost(model: Path | None) -> float:
-    """The key-state ghost of the renders ``model`` was trained on (its transformer config's
-    ``render_key_state_ghost``; 0 for none, or for no model yet): the demo renders as its model learnt."""
-    config = Path(model) / "transformer" / "config.json" if model else None
-    if config is None or not config.is_file():
+    """The key-state ghost of the renders ``model`` was trained on (the cosmos plugin's reading of
+    its config; 0 for none, or for no model yet): the demo renders as its model learnt."""
+    if model is None:
         return 0.0
-    return float(json.loads(config.read_text(encoding="utf-8")).get("render_key_state_ghost", 0.0))
+    from anchordream_cosmos.model_folder import trained_key_state_ghost
+
+    return trained_key_state_ghost(model) or 0.0
 
 
 def prepare(out: Path, *, seeds: int, per_seed: int, console) -> Path:
