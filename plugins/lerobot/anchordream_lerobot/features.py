@@ -11,7 +11,7 @@ from __future__ import annotations
 import re
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
 
 from anchordream.recording import ActionKind, GripperMap, JointMap, RecordingSpec
 
@@ -83,12 +83,41 @@ class ReaderParams(BaseModel):
         return value
 
 
+#: the 4:2:0 formats SVT-AV1 (LeRobot's default encoder) can encode
+SVT_AV1_FORMATS = ("yuv420p", "yuv420p10le")
+
+
+class VideoEncoding(BaseModel):
+    """How the writer encodes each camera's video (LeRobot's ``RGBEncoderConfig``). LeRobot's
+    default, SVT-AV1 at 4:2:0 and CRF 30, halves the colour resolution: at 96x96 a saturated
+    object a few pixels wide loses much of its colour (robosuite Lift's red cube in generated
+    videos: found by a colour detector in 74% of frames before the dataset's encoding, 48% after).
+    ``codec: h264, pix_fmt: yuv444p`` keeps colour at full resolution."""
+
+    model_config = ConfigDict(extra="forbid")
+    codec: Literal["libsvtav1", "h264", "hevc"] = Field("libsvtav1", description="the encoder")
+    pix_fmt: str = Field("yuv420p", description="pixel format: yuv420p (LeRobot's), or yuv444p (h264, hevc) for "
+                                                "full-resolution colour")
+    crf: int = Field(30, ge=0, le=63, description="quality: lower is better and larger (LeRobot's 30)")
+
+    @model_validator(mode="after")
+    def _encodable(self) -> VideoEncoding:
+        if self.codec == "libsvtav1" and self.pix_fmt not in SVT_AV1_FORMATS:
+            raise ValueError(f"SVT-AV1 encodes {' or '.join(SVT_AV1_FORMATS)} only, not {self.pix_fmt}; for "
+                             "full-resolution colour set codec: h264 with pix_fmt: yuv444p")
+        if self.codec in ("h264", "hevc") and self.crf > 51:
+            raise ValueError(f"{self.codec}'s crf goes up to 51, got {self.crf}")
+        return self
+
+
 class WriterParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
     repo_id: str | None = Field(None, description="dataset repo id; local/<folder name> if omitted")
     robot_type: str | None = Field(None, description="robot type stored in meta/info.json; "
                                                   "unset: the one write() is given (the embodiment's)")
     use_videos: bool = Field(True, description="cameras as MP4 videos (else PNG images)")
+    video: VideoEncoding | None = Field(None, description="how the videos are encoded (codec, pix_fmt, crf); "
+                                                          "unset: LeRobot's default (SVT-AV1, yuv420p, crf 30)")
     overwrite: bool = Field(False, description="replace an existing dataset at the path")
     include_seeds: bool = Field(False, description="copy the seed episodes (frames, videos and all) into "
                                                    "the dataset ahead of the synthetic ones; "

@@ -45,7 +45,7 @@ import numpy as np
 from anchordream import atomic
 from anchordream.errors import AnchorDreamError
 
-from .features import WriterParams
+from .features import VideoEncoding, WriterParams
 from .scheduling import KeepScheduling
 
 #: SVT-AV1, lerobot's default encoder, dies with SIGFPE on smaller frames (seen at 16 px)
@@ -196,6 +196,10 @@ class LeRobotWriter:
             raise AnchorDreamError("no synthetic episodes to write")
         robot_type = self.params.robot_type or robot_type
         features = _features(first, self.params.use_videos)
+        if self.params.include_seeds and not rewrite and self.params.video is not None:
+            raise AnchorDreamError("output.params.video encodes the episodes this writer writes, but include_seeds "
+                                   "copies the seed videos as recorded: set rewrite_seeds: true (the seeds "
+                                   "written and encoded like the synthetic ones) or remove output.params.video")
         if self.params.include_seeds and not rewrite:
             features, seed_fps, robot_type = _seed_features(Path(seeds), features)
             if seed_fps != int(fps):
@@ -207,7 +211,7 @@ class LeRobotWriter:
         scheduling = KeepScheduling()   # SVT-AV1 makes an encoding root process real-time
         ds = LeRobotDataset.create(repo_id, fps=int(fps), features=features, root=synthetic,
                                    robot_type=robot_type, use_videos=self.params.use_videos,
-                                   video_backend="pyav")
+                                   video_backend="pyav", **self._encoder())
         sources = []
         try:
             if rewrite:
@@ -232,6 +236,22 @@ class LeRobotWriter:
                 shutil.rmtree(synthetic, ignore_errors=True)
         atomic.replace_dir(tmp, path)
         return path
+
+    def _encoder(self) -> dict:
+        """``LeRobotDataset.create``'s ``rgb_encoder`` for ``video`` (nothing: LeRobot's default)."""
+        video = self.params.video
+        if video is None:
+            return {}
+        video = VideoEncoding.model_validate(video)   # model_construct left a mapping as given
+        try:
+            from lerobot.configs.video import RGBEncoderConfig
+        except ImportError as e:
+            raise AnchorDreamError("output.params.video needs lerobot 0.7 or later (its RGBEncoderConfig); "
+                                   "upgrade lerobot or remove output.params.video") from e
+        try:
+            return {"rgb_encoder": RGBEncoderConfig(vcodec=video.codec, pix_fmt=video.pix_fmt, crf=video.crf)}
+        except ValueError as e:   # the encoder is missing from this FFmpeg, or refuses the format
+            raise AnchorDreamError(f"output.params.video: {e}; choose another codec or pix_fmt") from e
 
     @staticmethod
     def _add(ds, ep: Mapping[str, Any], n: int, scheduling: KeepScheduling) -> None:

@@ -77,6 +77,52 @@ def test_writer_writes_a_dataset_lerobot_reads_back(tmp_path):
     assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
 
 
+def _small_red_cube(n: int = 6) -> np.ndarray:
+    """A grey 96x96 scene with a 3x3 red patch at a few places: what chroma subsampling smears."""
+    frames = np.full((n, 96, 96, 3), 150, np.uint8)
+    for t in range(n):
+        frames[t, 40 + t:43 + t, 30 + 2 * t:33 + 2 * t] = (190, 60, 55)
+    return frames
+
+
+def test_the_video_encoding_is_chosen_and_full_resolution_colour_keeps_a_small_red_patch(tmp_path):
+    from anchordream_lerobot.reader import LeRobotReader
+
+    frames = _small_red_cube()
+    episode = [{"videos": {"front": frames}, "state": np.zeros((len(frames), 7)), "action": np.zeros((len(frames), 7)),
+                "task": "t"}]
+    errors = {}
+    for name, params in {"default": {}, "h264_444": {"video": {"codec": "h264", "pix_fmt": "yuv444p", "crf": 10}}}.items():
+        out = anchordream.dataset_writer("lerobot", **params).write(tmp_path / name, episode, fps=5)
+        info = json.loads((out / "meta" / "info.json").read_text())["features"]["observation.images.front"]["info"]
+        assert (info["video.codec"], info["video.pix_fmt"]) == (("av1", "yuv420p") if name == "default"
+                                                              else ("h264", "yuv444p"))
+        [video] = LeRobotReader(cameras={"front": "observation.images.front"}).read_videos(out, [0])
+        patch = np.stack([video["front"][t, 40 + t:43 + t, 30 + 2 * t:33 + 2 * t] for t in range(len(frames))])
+        errors[name] = float(np.abs(patch.astype(int) - (190, 60, 55)).mean())
+    assert errors["h264_444"] < 3 and errors["default"] > 2 * errors["h264_444"], errors
+
+
+@pytest.mark.parametrize("video, message", [
+    ({"codec": "libsvtav1", "pix_fmt": "yuv444p"}, "SVT-AV1 encodes yuv420p or yuv420p10le only"),
+    ({"codec": "h264", "crf": 60}, "crf goes up to 51"),
+    ({"codec": "vp9"}, "codec"),
+])
+def test_an_unencodable_video_setting_is_refused_by_the_manifest(video, message):
+    from anchordream_lerobot.features import WriterParams
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match=message):
+        WriterParams.model_validate({"video": video})
+
+
+def test_a_video_setting_with_copied_seeds_is_refused_before_writing(tmp_path, seed_dir):
+    with pytest.raises(AnchorDreamError, match="rewrite_seeds: true"):
+        anchordream.dataset_writer("lerobot", include_seeds=True, video={"codec": "h264", "pix_fmt": "yuv444p"}).write(
+            tmp_path / "out", _episodes(["t"]), fps=10, seeds=seed_dir)
+    assert not (tmp_path / "out").exists()
+
+
 def _episodes(tasks: list[str], n: int = 4) -> list[dict]:
     rng = np.random.default_rng(1)
     return [{"videos": {"front": rng.integers(0, 255, (n, 32, 32, 3), dtype=np.uint8)},
