@@ -48,7 +48,7 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from validity import MAX_TEXT, PROMPT, camera, fit_length  # noqa: E402  (measured as validity.py does)
+from validity import LOST_CM, MAX_TEXT, PROMPT, camera, fit_length  # noqa: E402  (measured as validity.py does)
 
 BIN = Path(sys.executable).parent
 
@@ -131,24 +131,14 @@ def pair_scores(score, videos: dict[str, np.ndarray], masks: dict[str, np.ndarra
     return matched, shuffled
 
 
-#: a cube the detector does not find counts as this far off (cm), as in validity.py's curves
-LOST_CM = 30.0
-
-
 def grasp_errors(cam, generated: dict, truth: dict, trajectories: dict) -> dict[str, float]:
     """Per generated episode, the cube's error at the grasp frame (cm on the plane of the cube's
     centre), the generated cube found by the colour detector, the truth's by its label."""
-    from anchordream_robosuite.fidelity import ColourDetector, label_centroids, position_errors
+    from anchordream_robosuite.fidelity import ColourDetector, cube_errors
 
-    detector, out = ColourDetector(), {}
-    for i, video in generated.items():
-        e, traj = truth[i], trajectories[i]
-        frame = min(traj.key_states[0].frame if traj.key_states else len(traj) // 2, len(video) - 1,
-                    len(e["frames"]) - 1)
-        _, metres = position_errors(cam, label_centroids(e["labels"][frame:frame + 1], e["cube_label"]),
-                                    detector.centroids(video[frame:frame + 1]), float(e["cube_positions"][0][2]))
-        out[i] = LOST_CM if np.isinf(metres[0]) else float(metres[0] * 100)   # NaN: no cube in the truth
-    return out
+    detector = ColourDetector()
+    grasp = {i: cube_errors(cam, truth[i], video, trajectories[i], detector)["grasp_cm"] for i, video in generated.items()}
+    return {i: LOST_CM if np.isinf(cm) else cm for i, cm in grasp.items()}   # NaN: no cube in the truth
 
 
 def plot(path: Path, groups: dict[str, list[float]]) -> None:

@@ -283,15 +283,56 @@ def given_model(path: Path) -> dict:
     return {"model": path, "steps": None, "loss": [], "seconds": 0.0, "given": weights_digest(path, "--full-model")}
 
 
+#: training settings that may change between sittings of one row (it trains on to more steps)
+RESUMABLE = ("steps", "warmup_steps")
+
+
+def row_settings(c: dict, row: str, init_flags: list[str], train: dict) -> dict:
+    """What a row's model is: its init's flags and its training settings (less :data:`RESUMABLE`)."""
+    params = {k: v for k, v in train["params"].items() if k not in RESUMABLE}
+    return {"init": [str(f) for f in init_flags], "init_model": c.get("init_digest") if row == "full" else None,
+            "train": {**{k: v for k, v in train.items() if k not in (*RESUMABLE, "params")}, "params": params}}
+
+
+def _flat(settings: dict) -> dict:
+    train = settings["train"]
+    return {"init": settings["init"], "init_model": settings["init_model"],
+            **{k: v for k, v in train.items() if k != "params"}, **train["params"]}
+
+
+def check_row_settings(folder: Path, row: str, settings: dict) -> None:
+    """A row's folder holds one model: refuse to train on (or measure) a model made with other
+    settings, which the folder's name alone (row, start, ghost) does not tell apart."""
+    kept = folder / "settings.json"
+    if kept.is_file():
+        old = json.loads(kept.read_text())
+    elif (folder / "train.yaml").is_file():   # made before settings were kept: its training settings only
+        train = yaml.safe_load((folder / "train.yaml").read_text())["train"]
+        old = {**settings, "train": row_settings({}, row, [], train)["train"]}
+    else:
+        return
+    if old != settings:
+        was, now = _flat(old), _flat(settings)
+        differ = sorted(k for k in {*was, *now} if was.get(k) != now.get(k))
+        raise SystemExit(f"validity: {folder} holds a {row} model made with other settings ({', '.join(differ)}); "
+                         f"give another --out, or remove that folder to train it anew")
+
+
 def train_row(out: Path, c: dict, row: str) -> dict:
     folder = row_folder(out, c, row)
     init = Path(c["init"]) if c.get("init") and row == "full" else folder / "init"
+    summary = c.get("summary", []) if row != "no_trajectory" else []   # part of the trajectory input
+    init_flags = [*c["model"], *summary, *INIT_FLAGS[row]]
+    content = manifest(out, c, row, model=init)
+    settings = row_settings(c, row, init_flags, content["train"])
+    check_row_settings(folder, row, settings)
+    if not (folder / "train.yaml").is_file():   # a new row (an older one's init flags went unrecorded)
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "settings.json").write_text(json.dumps(settings, indent=1))
     if not (init / "model_index.json").is_file():
         path = write_manifest(folder / "init.yaml", manifest(out, c, None, model=None))
-        summary = c.get("summary", []) if row != "no_trajectory" else []   # part of the trajectory input
-        run([BIN / "anchordream-cosmos-init", path, init, *c["model"], *summary, *INIT_FLAGS[row]],
-            folder / "init.log")
-    path = write_manifest(folder / "train.yaml", manifest(out, c, row, model=init))
+        run([BIN / "anchordream-cosmos-init", path, init, *init_flags], folder / "init.log")
+    path = write_manifest(folder / "train.yaml", content)
     model = folder / "train" / "model"
     loss = folder / "train" / "loss.json"
     done = loss.is_file() and len(json.loads(loss.read_text())["loss"]) >= c["steps"] and model.is_dir()
@@ -457,28 +498,22 @@ def denoising_by_sigma(model: Path, latents: Path, windows: int = 8) -> dict[flo
 
 
 def measure(videos: dict, evaluated: list[dict], trajectories: dict, drawn: dict, cam) -> dict:
-    from anchordream_robosuite.fidelity import (ColourDetector, framewise_psnr, label_centroids, median_finite_aware,
-                                               position_errors)
+    from anchordream_robosuite.fidelity import MOMENTS, ColourDetector, cube_errors, framewise_psnr, median_finite_aware
 
     detector = ColourDetector()
     results = {}
     for name, by_id in videos.items():
-        per = {"first": ([], []), "grasp": ([], []), "end": ([], [])}
+        per = {moment: ([], []) for moment in MOMENTS}
         curves, robot_psnr, frame_psnr, found = [], [], [], []
         for e in evaluated:
             truth, generated = e["frames"], by_id[e["id"]]
             render, mask = drawn[e["id"]]
-            traj = trajectories[e["id"]]
-            truth_uv = label_centroids(e["labels"], e["cube_label"])
-            gen_uv = detector.centroids(generated)
-            z = float(e["cube_positions"][0][2])
-            pixels, metres = position_errors(cam, truth_uv, gen_uv, z)
-            grasp = traj.key_states[0].frame if traj.key_states else len(traj) // 2
-            for key, frame in (("first", 0), ("grasp", min(grasp, len(traj) - 1)), ("end", len(traj) - 1)):
-                per[key][0].append(pixels[frame])
-                per[key][1].append(metres[frame] * 100)
-            curves.append(metres * 100)
-            found.append(float(np.mean(~np.isnan(gen_uv).any(axis=1))))
+            errors = cube_errors(cam, e, generated, trajectories[e["id"]], detector)
+            for moment in MOMENTS:
+                per[moment][0].append(errors[f"{moment}_px"])
+                per[moment][1].append(errors[f"{moment}_cm"])
+            curves.append(errors["cm"])
+            found.append(errors["found"])
             robot_psnr.append(np.nanmean(np.where(np.isinf(p := framewise_psnr(generated, truth, mask)), 99, p)))
             frame_psnr.append(np.nanmean(np.where(np.isinf(p := framewise_psnr(generated, truth)), 99, p)))
         results[name] = {

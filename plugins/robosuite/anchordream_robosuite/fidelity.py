@@ -131,3 +131,33 @@ def median_finite_aware(values: np.ndarray) -> float:
     values = np.asarray(values, float)
     values = values[~np.isnan(values)]
     return float(np.median(values)) if len(values) else float("nan")
+
+
+#: the frames an object's error is reported at: before any contact, the grasp, the last
+MOMENTS = ("first", "grasp", "end")
+
+
+def moment_frames(trajectory, length: int) -> dict[str, int]:
+    """The frames of :data:`MOMENTS` in a video of ``length`` frames of ``trajectory``: 0, its
+    first key state's (the grasp; the middle when it has none), the last."""
+    grasp = trajectory.key_states[0].frame if trajectory.key_states else len(trajectory) // 2
+    return {"first": 0, "grasp": min(grasp, length - 1), "end": length - 1}
+
+
+def cube_errors(camera: CameraSpec, truth: dict, generated: np.ndarray, trajectory,
+                detector: ColourDetector | None = None) -> dict:
+    """One generated video's object against its truth episode (:func:`anchordream_robosuite.replay.read_truth`'s
+    entry: ``labels``, ``cube_label``, ``cube_positions``): per frame the pixel and metric error
+    (``px``, ``cm``; :func:`position_errors`, on the plane of the cube's centre at rest, +inf where
+    the generated cube is lost), the error at each of :data:`MOMENTS` (``first_px``, ``first_cm``, ...),
+    and ``found``, the share of frames where the detector sees the object. Both videos are cut
+    to the shorter."""
+    detector = detector or ColourDetector()
+    length = min(len(generated), len(truth["labels"]))
+    truth_uv = label_centroids(truth["labels"][:length], truth["cube_label"])
+    gen_uv = detector.centroids(generated[:length])
+    pixels, metres = position_errors(camera, truth_uv, gen_uv, float(truth["cube_positions"][0][2]))
+    out = {"px": pixels, "cm": metres * 100, "found": float(np.mean(~np.isnan(gen_uv).any(axis=1)))}
+    for moment, frame in moment_frames(trajectory, length).items():
+        out[f"{moment}_px"], out[f"{moment}_cm"] = float(pixels[frame]), float(metres[frame] * 100)
+    return out

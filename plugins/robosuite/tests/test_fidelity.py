@@ -74,3 +74,27 @@ def test_psnr_inside_a_mask_sees_only_the_masked_pixels():
     assert psnr(a, b, mask) == np.inf and psnr(a, b) < 20
     b[10:30, 20:70] = a[10:30, 20:70] - 10
     assert psnr(a, b, mask) == pytest.approx(10 * np.log10(255 ** 2 / 100))
+
+
+def test_cube_errors_report_the_first_frame_the_grasp_and_the_end_of_a_known_video():
+    from anchordream_robosuite.fidelity import cube_errors
+
+    from anchordream.trajectory import KeyState, Trajectory
+
+    # truth: the cube at (40, 50) throughout, labelled 7 in the segmentation; generated: right at
+    # frame 0, 3 px off from the grasp (frame 2) on, gone at the last frame
+    truth_frames = np.stack([_scene(cube_at=(40, 50)) for _ in range(5)])
+    labels = np.zeros((5, 96, 96), np.int32)
+    labels[:, 50:58, 40:48] = 7
+    generated = np.stack([_scene(cube_at=(40, 50))] * 2 + [_scene(cube_at=(43, 50))] * 2
+                         + [np.full((96, 96, 3), 150, np.uint8)])
+    joints = np.zeros((5, 7))
+    traj = Trajectory(joints=joints, gripper=np.zeros(5), fps=5.0, embodiment="panda", id="t",
+                      key_states=[KeyState(frame=2, name="grasp", object="cube")])
+    truth = {"frames": truth_frames, "labels": labels, "cube_label": 7, "cube_positions": np.zeros((5, 3)) + 0.02}
+    errors = cube_errors(_camera(), truth, generated, traj)
+    assert errors["first_px"] == 0 and errors["grasp_px"] == pytest.approx(3) and np.isinf(errors["end_cm"])
+    assert errors["found"] == pytest.approx(0.8) and errors["px"].shape == (5,)
+    assert errors["grasp_cm"] > 0 and np.isfinite(errors["grasp_cm"])
+    # a generated video longer than its truth is cut to it
+    assert cube_errors(_camera(), truth, np.concatenate([generated, generated]), traj)["px"].shape == (5,)

@@ -111,6 +111,14 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
         np.testing.assert_array_equal(plain[..., 3], ghost[..., 3])   # the robot's mask is its own
         changed = (plain != ghost).any(axis=-1)
         assert changed.any() and (ghost[changed][:, :2] == 0).all()   # the ghost, in blue, before the grasp
+    # the same row asked for with other settings: refused in one line, the kept model untouched
+    settings = json.loads((out / "models" / "full" / "settings.json").read_text())
+    assert "--trajectory-summary" in settings["init"] and settings["train"]["params"]["first_window_share"] == 0.5
+    kept = sorted((p.name, p.stat().st_mtime_ns) for p in (out / "models" / "full" / "train" / "model").rglob("*"))
+    other = _run(out, "--rows", "full", "--first-window-share", "0.25")
+    assert other.returncode != 0 and "Traceback" not in other.stderr
+    assert "holds a full model made with other settings (first_window_share)" in other.stderr
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in (out / "models" / "full" / "train" / "model").rglob("*")) == kept
     missing = _run(out, "--rows", "full", "--full-model", str(tmp_path / "nowhere"))
     assert missing.returncode != 0 and "--full-model" in missing.stderr and "Traceback" not in missing.stderr
     missing = _run(out, "--rows", "full", "--init-model", str(tmp_path / "nowhere"))
