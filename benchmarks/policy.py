@@ -74,6 +74,12 @@ POLICY = ["--policy.type=act", "--policy.device=cpu", "--policy.push_to_hub=fals
           "--policy.chunk_size=10", "--policy.n_action_steps=5", "--seed=0", "--num_workers=0"]
 
 
+#: ``--video-encoding``: how the rows' datasets encode their camera videos (the lerobot writer's
+#: ``video`` parameter). ``lerobot``: LeRobot's default, SVT-AV1 4:2:0 at CRF 30, which halves the
+#: colour resolution a 96x96 policy sees; ``h264-444``: H.264 4:4:4 at CRF 10 (full-resolution colour)
+ENCODINGS = {"lerobot": None, "h264-444": {"codec": "h264", "pix_fmt": "yuv444p", "crf": 10}}
+
+
 def labels(c: dict) -> dict[str, str]:
     n, extra = c["seeds"], c["seeds"] * c["per_seed"]
     return {"seeds": f"{n} recorded seeds",
@@ -86,11 +92,12 @@ def config(args) -> dict:
     if args.reduced:
         return {"seeds": 1, "per_seed": 1, "more_seeds": 1, "size": 64, "every": 4, "steps": 2, "batch": 2,
                 "save_every": 1, "episodes": 1, "videos": 1, "max_seconds": 2.0, "model": None,
-                "denoise": 1, "placement_range": 0.1, "serial": True}
+                "denoise": 1, "placement_range": 0.1, "serial": True, "video": ENCODINGS[args.video_encoding]}
     return {"seeds": args.seeds, "per_seed": args.per_seed, "more_seeds": args.more_seeds, "size": 96, "every": 4,
             "steps": args.steps, "batch": args.batch, "save_every": max(args.steps // 4, 1),
             "episodes": args.episodes, "videos": args.videos, "max_seconds": 15.0,
-            "model": str(args.model) if args.model else "demo", "denoise": 20, "placement_range": 0.1}
+            "model": str(args.model) if args.model else "demo", "denoise": 20, "placement_range": 0.1,
+            "video": ENCODINGS[args.video_encoding]}
 
 
 # -- the pipeline's side -------------------------------------------------------------------
@@ -126,7 +133,8 @@ def manifest(out: Path, c: dict, *, episodes: list[int] | None) -> dict:
     m["backbone"]["generation"]["steps"] = c["denoise"]
     if c.get("serial"):   # a few jobs: spawning workers (each importing torch) would cost more than it saves
         m["execution"] = {"executor": "serial"}
-    m["output"] = {"path": str(out / "synthesis"), "params": {"include_seeds": True, "rewrite_seeds": True}}
+    m["output"] = {"path": str(out / "synthesis"), "params": {"include_seeds": True, "rewrite_seeds": True,
+                                                              **({"video": c["video"]} if c.get("video") else {})}}
     return m
 
 
@@ -181,7 +189,7 @@ def seed_dataset(out: Path, c: dict, target: Path, episodes: list[int] | None) -
     path = write_manifest(out / "manifests" / f"{target.name}.yaml", manifest(out, c, episodes=episodes))
     ctx = RunContext.from_manifest(load_manifest(path))
     quiet_lerobot()
-    writer = get_manager().create("dataset_writer", "lerobot")
+    writer = get_manager().create("dataset_writer", "lerobot", **({"video": c["video"]} if c.get("video") else {}))
     log(f"writing {target.name}: seed episodes {'all' if episodes is None else len(episodes)}")
     writer.write(target, seed_episodes(ctx), 20 // c["every"], robot_type="panda")
     return target
@@ -240,6 +248,46 @@ def episode_counts(path: Path) -> dict[str, int]:
 
     meta = LeRobotDatasetMetadata(f"local/{path.name}", root=path)
     return {"episodes": int(meta.total_episodes), "frames": int(meta.total_frames)}
+
+
+def synthetic_against_truth(out: Path) -> dict:
+    """What the synthetic row trains on, against the simulator: each synthetic episode's cube (the
+    colour detector, in the dataset's own decoded frames) against the truth replay of the same
+    trajectory (robosuite's segmentation), as ``validity.py`` measures a generated video; the truth
+    videos through the same detector beside it (the detector's own error)."""
+    done = out / "synthetic_vs_truth.json"
+    if done.is_file():
+        return json.loads(done.read_text())
+    import numpy as np
+    from anchordream_robosuite.fidelity import MOMENTS, ColourDetector, cube_errors, framewise_psnr, median_finite_aware
+    from anchordream_robosuite.replay import read_truth
+
+    from anchordream.plugins import get_manager
+    from anchordream.trajectory import load_trajectories
+    from validity import camera
+
+    cam, detector = camera(out), ColourDetector()
+    truth = {e["id"]: e for e in read_truth(out / "truth")}
+    dataset = out / "synthesis" / "dataset"
+    entries = [e for e in json.loads((dataset / "meta" / "anchordream_episodes.json").read_text())
+               if e["source"] == "synthetic" and e["id"] in truth]
+    reader = get_manager().create("dataset_reader", "lerobot", cameras={"agentview": "observation.images.agentview"})
+    videos = reader.read_videos(dataset, [e["episode_index"] for e in entries])
+    trajectories = {t.id: t for t in load_trajectories(out / "synthesis" / "trajectories")}
+    measured = {"synthetic": [], "truth": []}
+    psnr = []
+    for e, video in zip(entries, videos):
+        t, frames = truth[e["id"]], video["agentview"]
+        measured["synthetic"].append(cube_errors(cam, t, frames, trajectories[e["id"]], detector))
+        measured["truth"].append(cube_errors(cam, t, t["frames"], trajectories[e["id"]], detector))
+        n = min(len(frames), len(t["frames"]))
+        psnr.append(float(np.mean(framewise_psnr(frames[:n], t["frames"][:n]))))
+    summary = {"episodes": len(entries), "frame_psnr": float(np.mean(psnr)) if psnr else float("nan")}
+    for name, rows in measured.items():
+        summary[name] = {**{f"{m}_cm": median_finite_aware(np.array([r[f"{m}_cm"] for r in rows])) for m in MOMENTS},
+                         "found": float(np.mean([r["found"] for r in rows])) if rows else float("nan")}
+    done.write_text(json.dumps(summary, indent=1))
+    return summary
 
 
 # -- training and rollouts -----------------------------------------------------------------
@@ -318,7 +366,16 @@ def goals(table: dict) -> list[tuple[str, bool | None, str]]:
     return out
 
 
-def report(out: Path, c: dict, rows: dict, timings: dict) -> str:
+def quality_line(q: dict) -> str:
+    syn, t = q["synthetic"], q["truth"]
+    return (f"The synthetic row's {q['episodes']} episodes against the truth replays of the same trajectories "
+            f"(`synthetic_vs_truth.json`): median cube error {syn['first_cm']:.1f} / {syn['grasp_cm']:.1f} / "
+            f"{syn['end_cm']:.1f} cm at the first frame / grasp / end, the cube found in {syn['found']:.0%} of "
+            f"frames, frame PSNR {q['frame_psnr']:.1f} dB; the truth videos through the same detector "
+            f"{t['first_cm']:.1f} / {t['grasp_cm']:.1f} / {t['end_cm']:.1f} cm.")
+
+
+def report(out: Path, c: dict, rows: dict, timings: dict, quality: dict | None = None) -> str:
     names = labels(c)
     lines = [f"# Does synthetic data help a policy? robosuite {TASK}", "",
              f"ACT (`{' '.join(POLICY)}`), {c['steps']} steps of batch {c['batch']} on every row; "
@@ -331,6 +388,8 @@ def report(out: Path, c: dict, rows: dict, timings: dict) -> str:
         lines.append(f"| {names[row]} | {r['episodes']} ({r['frames']}) | {r['success']}/{r['n']} = {r['rate']:.0%} | "
                      f"[{r['low']:.0%}, {r['high']:.0%}] | {r['steps']} | {r['train_seconds'] / 60:.1f} min | "
                      f"{r['n']} ({r['rollout_seconds'] / 60:.1f} min) |")
+    if quality:
+        lines += ["", quality_line(quality)]
     lines += ["", "## Goals", ""]
     for text, met, detail in goals(rows):
         lines.append(f"- {'MET' if met else 'MISSED'}: {text} ({detail})")
@@ -366,12 +425,23 @@ def main(argv=None) -> int:
     parser.add_argument("--videos", type=int, default=3, help="rollout videos kept per row")
     parser.add_argument("--model", type=Path, default=None, help="the video model (default: the Lift demo's)")
     parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=ROWS)
+    parser.add_argument("--video-encoding", choices=list(ENCODINGS), default="lerobot",
+                        help="how the rows' datasets encode their videos (not the truth replay's: rows seeds, "
+                             "synthetic and more_seeds); keep one run's --out to one encoding")
     parser.add_argument("--train-only", action="store_true", help="stop after training (rollouts another time)")
     parser.add_argument("--reduced", action="store_true", help="the test suite's plumbing check (numbers mean nothing)")
     args = parser.parse_args(argv)
     c = config(args)
+    if c["video"] and "truth" in args.rows:
+        parser.error("--video-encoding re-encodes the rows this script writes; the truth replay keeps LeRobot's "
+                     "default encoding: leave truth out of --rows, or --video-encoding lerobot")
     out = args.out.resolve()
+    kept = out / "encoding.json"   # one --out, one encoding: another would mix datasets and policies
+    if kept.is_file() and json.loads(kept.read_text()) != c["video"]:
+        parser.error(f"{out} holds rows written with video encoding {json.loads(kept.read_text())}; give another "
+                     f"--out for --video-encoding {args.video_encoding}")
     out.mkdir(parents=True, exist_ok=True)
+    kept.write_text(json.dumps(c["video"]))
     timings: dict[str, float] = {}
 
     def timed(name, fn, *a):
@@ -390,6 +460,10 @@ def main(argv=None) -> int:
         replayed = truth["episodes"]
         log(f"truth: {sum(e['success'] for e in replayed)}/{len(replayed)} replays succeed")
     made = timed("datasets", datasets, out, c, rows)
+    # the synthetic episodes against the truth of the same trajectories, wherever a replay is there
+    quality = synthetic_against_truth(out) if "synthetic" in rows and (out / "truth" / "index.json").is_file() else None
+    if quality:
+        log(quality_line(quality))
     trained = {row: timed(f"train {row}", train, out, c, row, made[row]) for row in rows}
     if args.train_only:
         return 0
@@ -403,9 +477,9 @@ def main(argv=None) -> int:
                       "train_seconds": trained[row]["seconds"], "rollout_seconds": done[row]["seconds"],
                       "videos": done[row]["videos"], "dataset": str(made[row])}
     sheets(out, c, table)
-    (out / "results.json").write_text(json.dumps({"config": c, "policy": POLICY, "rows": table,
+    (out / "results.json").write_text(json.dumps({"config": c, "policy": POLICY, "rows": table, "synthetic_vs_truth": quality,
                                                   "goals": goals(table)}, indent=1))
-    text = report(out, c, table, timings)
+    text = report(out, c, table, timings, quality)
     (out / "report.md").write_text(text)
     print(text)
     return 0

@@ -27,6 +27,8 @@ from anchordream.errors import AnchorDreamError
 FIRST_SEED = 1000
 SIZE = 96
 EVERY = 4   # 5 fps at robosuite's 20 Hz control
+#: how the demo's dataset encodes its videos (output.params.video)
+VIDEO = {"codec": "h264", "pix_fmt": "yuv444p", "crf": 10}
 
 
 def model_folder() -> Path:
@@ -55,7 +57,9 @@ def manifest(model: Path | None, per_seed: int, table_height: float) -> dict:
         "backbone": {"name": "cosmos", "model": str(model) if model else None, "params": {"device": "cpu", "safety_checker": "none",
                                                                    "max_sequence_length": 64},
                      "generation": {"window": 9, "steps": 20, "guidance": 1.0, "condition_frames": 1, "seed": 0}},
-        "output": {"path": "output"},
+        # full-resolution colour: LeRobot's default 4:2:0 AV1 takes the red out of a cube a few
+        # pixels wide at 96x96 (the lerobot writer's VideoEncoding)
+        "output": {"path": "output", "params": {"video": dict(VIDEO)}},
         "execution": {"executor": "process", "workers": 2},
     }
 

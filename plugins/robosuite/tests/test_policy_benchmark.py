@@ -73,6 +73,12 @@ def test_the_reduced_policy_benchmark_trains_and_rolls_out_every_row_in_one_acti
     assert [s["source"] for s in sources] == ["seed", "synthetic"]
     report = (out / "report.md").read_text()
     assert "| row | episodes (frames) | success | Wilson 95% |" in report and "## Goals" in report
+    # the synthetic episodes measured against the truth replay of the same trajectory; the truth
+    # itself through the colour detector is off by the detector's own error only
+    quality = results["synthetic_vs_truth"]
+    assert quality["episodes"] == 1 and quality["truth"]["found"] > 0.9
+    assert max(quality["truth"][f"{m}_cm"] for m in ("first", "grasp", "end")) < 2.0
+    assert 0 <= quality["synthetic"]["found"] <= 1 and "against the truth replays" in report
 
     # a second run keeps every finished stage: nothing trained or rolled out again
     again = _run(out)
@@ -91,3 +97,19 @@ def test_wilson_intervals_match_scipys():
     for k, n in [(0, 50), (1, 50), (11, 50), (25, 50), (49, 50), (50, 50), (3, 7)]:
         ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
         np.testing.assert_allclose(wilson(k, n), (ci.low, ci.high), atol=1e-4)
+
+
+def test_a_video_encoding_is_refused_for_the_truth_row_and_for_a_folder_written_otherwise(tmp_path, capsys):
+    sys.path.insert(0, str(SCRIPT.parent))
+    from policy import main
+
+    with pytest.raises(SystemExit) as refused:
+        main(["--reduced", "--out", str(tmp_path / "run"), "--video-encoding", "h264-444"])
+    assert refused.value.code == 2 and "truth replay keeps LeRobot's default encoding" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "encoding.json").write_text("null")   # a run at LeRobot's default
+    with pytest.raises(SystemExit) as refused:
+        main(["--reduced", "--out", str(tmp_path / "run"), "--video-encoding", "h264-444", "--rows", "seeds"])
+    assert refused.value.code == 2 and "give another --out" in capsys.readouterr().err
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["encoding.json"]
