@@ -298,6 +298,22 @@ def _no_tracker() -> str:
     return "--trackio.enable=false" if (major, minor) >= (0, 7) else "--wandb.enable=false"
 
 
+#: a training sitting under way (its start); left behind when the sitting is killed
+SITTING = "train_sitting.json"
+
+
+def interrupted_seconds(folder: Path, output: Path) -> float:
+    """The wall time a killed training sitting kept: from its start to its last checkpoint's
+    save, which the next sitting resumes from (0 when no sitting was interrupted)."""
+    marker = folder / SITTING
+    if not marker.is_file():
+        return 0.0
+    started = json.loads(marker.read_text())["started"]
+    marker.unlink()
+    last = output / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    return max(0.0, last.stat().st_mtime - started) if last.is_file() else 0.0
+
+
 def train(out: Path, c: dict, row: str, dataset: Path) -> dict:
     """``lerobot-train`` on ``dataset`` to ``c['steps']``, from its last checkpoint when there is one."""
     folder = out / "policies" / row
@@ -306,6 +322,7 @@ def train(out: Path, c: dict, row: str, dataset: Path) -> dict:
     final = output / "checkpoints" / f"{c['steps']:06d}" / "pretrained_model"
     timing = folder / "train_time.json"
     seconds = json.loads(timing.read_text())["seconds"] if timing.is_file() else 0.0
+    seconds += interrupted_seconds(folder, output)
     if not final.is_dir():
         last = output / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
         if last.is_file():
@@ -315,10 +332,13 @@ def train(out: Path, c: dict, row: str, dataset: Path) -> dict:
             cmd = [BIN / "lerobot-train", f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
                    *POLICY, f"--steps={c['steps']}", f"--batch_size={c['batch']}", f"--save_freq={c['save_every']}",
                    f"--log_freq={max(c['steps'] // 20, 1)}", _no_tracker(), f"--output_dir={output}"]
+        timing.write_text(json.dumps({"seconds": seconds}))   # an interrupted sitting's kept time, counted once
+        (folder / SITTING).write_text(json.dumps({"started": time.time()}))
         started = time.perf_counter()
         run(cmd, folder / "train.log")
         seconds += time.perf_counter() - started
         timing.write_text(json.dumps({"seconds": seconds}))
+        (folder / SITTING).unlink()
         log(f"{row}: trained to {c['steps']} steps ({seconds:.0f} s in all)")
     return {"checkpoint": str(final), "steps": c["steps"], "seconds": seconds}
 

@@ -113,3 +113,18 @@ def test_a_video_encoding_is_refused_for_the_truth_row_and_for_a_folder_written_
         main(["--reduced", "--out", str(tmp_path / "run"), "--video-encoding", "h264-444", "--rows", "seeds"])
     assert refused.value.code == 2 and "give another --out" in capsys.readouterr().err
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["encoding.json"]
+
+
+def test_a_killed_training_sitting_counts_the_time_up_to_the_checkpoint_it_kept(tmp_path):
+    sys.path.insert(0, str(SCRIPT.parent))
+    from policy import SITTING, interrupted_seconds
+
+    folder, output = tmp_path / "row", tmp_path / "row" / "train"
+    last = output / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    last.parent.mkdir(parents=True)
+    last.write_text("{}")
+    os.utime(last, (1000.0 + 120, 1000.0 + 120))
+    assert interrupted_seconds(folder, output) == 0.0            # no sitting was under way
+    (folder / SITTING).write_text(json.dumps({"started": 1000.0}))
+    assert interrupted_seconds(folder, output) == 120.0          # started, saved its checkpoint 2 min later
+    assert not (folder / SITTING).exists() and interrupted_seconds(folder, output) == 0.0   # counted once
