@@ -59,7 +59,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import yaml  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from validity import BIN, MAX_TEXT, log, run, table_height, write_manifest  # noqa: E402
+from validity import BIN, MAX_TEXT, camera, log, run, table_height, write_manifest  # noqa: E402
 
 TASK = "Lift"
 ROWS = ("seeds", "truth", "synthetic", "more_seeds")
@@ -117,6 +117,11 @@ def video_model(out: Path, c: dict) -> Path:
     return folder
 
 
+def writer_params(c: dict) -> dict:
+    """The lerobot writer's parameters every row this script writes shares: its video encoding."""
+    return {"video": c["video"]} if c.get("video") else {}
+
+
 def manifest(out: Path, c: dict, *, episodes: list[int] | None) -> dict:
     """The Lift demo's manifest on this run's folders: the seed read without its actions (the
     next state is the action: joint targets), the seeds written with the synthetic episodes."""
@@ -134,7 +139,7 @@ def manifest(out: Path, c: dict, *, episodes: list[int] | None) -> dict:
     if c.get("serial"):   # a few jobs: spawning workers (each importing torch) would cost more than it saves
         m["execution"] = {"executor": "serial"}
     m["output"] = {"path": str(out / "synthesis"), "params": {"include_seeds": True, "rewrite_seeds": True,
-                                                              **({"video": c["video"]} if c.get("video") else {})}}
+                                                              **writer_params(c)}}
     return m
 
 
@@ -189,7 +194,7 @@ def seed_dataset(out: Path, c: dict, target: Path, episodes: list[int] | None) -
     path = write_manifest(out / "manifests" / f"{target.name}.yaml", manifest(out, c, episodes=episodes))
     ctx = RunContext.from_manifest(load_manifest(path))
     quiet_lerobot()
-    writer = get_manager().create("dataset_writer", "lerobot", **({"video": c["video"]} if c.get("video") else {}))
+    writer = get_manager().create("dataset_writer", "lerobot", **writer_params(c))
     log(f"writing {target.name}: seed episodes {'all' if episodes is None else len(episodes)}")
     writer.write(target, seed_episodes(ctx), 20 // c["every"], robot_type="panda")
     return target
@@ -264,7 +269,6 @@ def synthetic_against_truth(out: Path) -> dict:
 
     from anchordream.plugins import get_manager
     from anchordream.trajectory import load_trajectories
-    from validity import camera
 
     cam, detector = camera(out), ColourDetector()
     truth = {e["id"]: e for e in read_truth(out / "truth")}
@@ -322,7 +326,9 @@ def train(out: Path, c: dict, row: str, dataset: Path) -> dict:
     final = output / "checkpoints" / f"{c['steps']:06d}" / "pretrained_model"
     timing = folder / "train_time.json"
     seconds = json.loads(timing.read_text())["seconds"] if timing.is_file() else 0.0
-    seconds += interrupted_seconds(folder, output)
+    if kept := interrupted_seconds(folder, output):   # a killed sitting's time, up to the checkpoint it kept
+        seconds += kept
+        timing.write_text(json.dumps({"seconds": seconds}))
     if not final.is_dir():
         last = output / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
         if last.is_file():
@@ -332,7 +338,6 @@ def train(out: Path, c: dict, row: str, dataset: Path) -> dict:
             cmd = [BIN / "lerobot-train", f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
                    *POLICY, f"--steps={c['steps']}", f"--batch_size={c['batch']}", f"--save_freq={c['save_every']}",
                    f"--log_freq={max(c['steps'] // 20, 1)}", _no_tracker(), f"--output_dir={output}"]
-        timing.write_text(json.dumps({"seconds": seconds}))   # an interrupted sitting's kept time, counted once
         (folder / SITTING).write_text(json.dumps({"started": time.time()}))
         started = time.perf_counter()
         run(cmd, folder / "train.log")
