@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/policy.py [--out policy-run] [--seeds 10] [--per-seed 10]
         [--more-seeds 100] [--steps 4000] [--batch 8] [--episodes 50] [--rows seeds truth synthetic more_seeds]
-        [--reduced]
+        [--train-seeds 0 1 2] [--reduced]
 
 On robosuite Lift (the cube within +-10 cm, agentview at 96x96, 5 fps: what the Lift video
 model was trained on), every stage through the project's own commands, each kept once done
@@ -25,17 +25,23 @@ finished row's rollouts kept):
    the trajectory's next frame, the same space. Rows: ``seeds`` (the seed episodes,
    the write stage's :func:`~anchordream.stages.write.seed_episodes` through the lerobot
    writer), ``truth`` (those + the truth episodes, LeRobot's ``aggregate_datasets``),
-   ``synthetic`` (the synthesize stage's dataset), ``more_seeds`` (every recorded demo, as
-   ``seeds``);
+   ``synthetic`` (the synthesize stage's dataset), ``hybrid`` (the seeds + the truth episodes
+   with the robot's pixels, robosuite's segmentation grown by a pixel, taken from the synthetic
+   episode of the same trajectory: the true cube and scene, the generated robot; between truth
+   and synthetic it tells the generated robot's cost from the misplaced cube's), ``more_seeds``
+   (every recorded demo, as ``seeds``);
 6. **train**: ``lerobot-train --policy.type=act`` with the same steps, hyperparameters and
-   seed for every row (:data:`POLICY`), checkpoints resumable;
-7. **rollouts**: each row's policy drives the Panda in Lift under robosuite's joint position
-   controller (:func:`anchordream_robosuite.policy.rollout`) from ``--episodes`` held-out
-   initial states (episode seeds from :data:`EVAL_SEED`), success as the task's own check.
+   seeds for every row (:data:`POLICY`), once per ``--train-seeds`` seed (one training of a
+   row is one draw: its success moved by 15 points or more between draws), checkpoints resumable;
+7. **rollouts**: each of a row's policies drives the Panda in Lift under robosuite's joint
+   position controller (:func:`anchordream_robosuite.policy.rollout`) from the same
+   ``--episodes`` held-out initial states (episode seeds from :data:`EVAL_SEED`), success as
+   the task's own check; a row's success pools its training seeds' rollouts.
 
 It writes ``report.md`` (the table with Wilson 95% intervals, training steps and wall time,
-rollout counts, the goals met or missed) and ``results.json`` under ``--out``, and a few
-rollout videos per row under ``policies/<row>/rollouts/``. ``--reduced`` is the plumbing
+rollout counts, each training seed's own success, the goals met or missed) and
+``results.json`` under ``--out``, and a few rollout videos per row and training seed under
+``policies/<row>/seed-<k>/rollouts/``. ``--reduced`` is the plumbing
 check the test suite runs (one seed, a tiny random video model, two training steps, one short
 rollout); its numbers mean nothing.
 """
@@ -49,29 +55,30 @@ import json
 import math
 import os
 import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import yaml  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from validity import BIN, MAX_TEXT, camera, log, run, table_height, write_manifest  # noqa: E402
 
 TASK = "Lift"
-ROWS = ("seeds", "truth", "synthetic", "more_seeds")
+ROWS = ("seeds", "truth", "synthetic", "hybrid", "more_seeds")
+#: rows whose datasets hold the truth replay's videos, which keep LeRobot's default encoding
+TRUTH_ROWS = ("truth", "hybrid")
 #: episode seeds of the held-out initial states (the recordings use 0, 1, ...; the Lift demo 1000 on)
 EVAL_SEED = 100_000
 #: the policy every row trains: ACT (Zhao et al. 2023) with a ResNet-18 trained from scratch (no
 #: download here), narrowed to fit a 2-core CPU: 0.3 s a step of 8 at 96x96 (the default 512-wide
-#: model and 100-step chunks measured 1.5 s); chunks of 10 actions (2 s at 5 fps), 5 executed
+#: model and 100-step chunks measured 1.5 s); chunks of 10 actions (2 s at 5 fps), 5 executed;
+#: ``--seed`` (initial weights, batch order) is the training seed, one training per ``--train-seeds``
 POLICY = ["--policy.type=act", "--policy.device=cpu", "--policy.push_to_hub=false",
           "--policy.pretrained_backbone_weights=null", "--policy.dim_model=256", "--policy.n_heads=4",
           "--policy.dim_feedforward=1024", "--policy.n_encoder_layers=2", "--policy.n_decoder_layers=1",
-          "--policy.chunk_size=10", "--policy.n_action_steps=5", "--seed=0", "--num_workers=0"]
+          "--policy.chunk_size=10", "--policy.n_action_steps=5", "--num_workers=0"]
 
 
 #: ``--video-encoding``: how the rows' datasets encode their camera videos (the lerobot writer's
@@ -85,6 +92,7 @@ def labels(c: dict) -> dict[str, str]:
     return {"seeds": f"{n} recorded seeds",
             "truth": f"{n} seeds + {extra} expanded, simulator truth video (MimicGen's oracle)",
             "synthetic": f"{n} seeds + {extra} expanded, AnchorDream video",
+            "hybrid": f"{n} seeds + {extra} expanded, truth video with the AnchorDream video's robot",
             "more_seeds": f"{n + c['more_seeds']} recorded seeds (more real demos)"}
 
 
@@ -92,12 +100,13 @@ def config(args) -> dict:
     if args.reduced:
         return {"seeds": 1, "per_seed": 1, "more_seeds": 1, "size": 64, "every": 4, "steps": 2, "batch": 2,
                 "save_every": 1, "episodes": 1, "videos": 1, "max_seconds": 2.0, "model": None,
-                "denoise": 1, "placement_range": 0.1, "serial": True, "video": ENCODINGS[args.video_encoding]}
+                "denoise": 1, "placement_range": 0.1, "serial": True, "video": ENCODINGS[args.video_encoding],
+                "train_seeds": list(dict.fromkeys(args.train_seeds))}
     return {"seeds": args.seeds, "per_seed": args.per_seed, "more_seeds": args.more_seeds, "size": 96, "every": 4,
             "steps": args.steps, "batch": args.batch, "save_every": max(args.steps // 4, 1),
             "episodes": args.episodes, "videos": args.videos, "max_seconds": 15.0,
             "model": str(args.model) if args.model else "demo", "denoise": 20, "placement_range": 0.1,
-            "video": ENCODINGS[args.video_encoding]}
+            "video": ENCODINGS[args.video_encoding], "train_seeds": list(dict.fromkeys(args.train_seeds))}
 
 
 # -- the pipeline's side -------------------------------------------------------------------
@@ -216,16 +225,113 @@ def truth_dataset(out: Path, seeds: Path, target: Path) -> Path:
     return target
 
 
+def with_generated_robot(truth, generated, labels, robot: int, keep: int):
+    """``truth`` frames (T, H, W, 3) with the pixels of label ``robot`` in ``labels`` (T, H, W),
+    grown by one pixel (the video codec's halo around the arm), taken from ``generated``; label
+    ``keep`` (the cube) stays the truth's even where the grown robot covers it."""
+    import numpy as np
+    from scipy import ndimage
+
+    if truth.shape != generated.shape or truth.shape[:3] != labels.shape:
+        raise ValueError(f"truth {truth.shape}, generated {generated.shape} and labels {labels.shape} disagree")
+    grown = ndimage.binary_dilation(labels == robot, structure=np.ones((1, 3, 3), bool))
+    mask = (grown & (labels != keep))[..., None]
+    return np.where(mask, generated, truth)
+
+
+def hybrid_dataset(out: Path, seeds: Path, target: Path) -> Path:
+    """The seed episodes, then each truth replay with its robot from the synthetic episode of
+    the same trajectory (:func:`with_generated_robot`), its state and action the replay's."""
+    if (target / "meta" / "info.json").is_file():
+        return target
+    import numpy as np
+    from anchordream_lerobot.writer import quiet_lerobot
+    from anchordream_robosuite.replay import read_truth
+    from anchordream_robosuite.scene import task_spec
+    from lerobot.datasets.aggregate import aggregate_datasets
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from anchordream.plugins import get_manager
+
+    index = json.loads((out / "truth" / "index.json").read_text())
+    camera = next(iter(index["cameras"]))
+    synthesis = out / "synthesis" / "dataset"
+    generated = {e["id"]: e["episode_index"] for e in json.loads(
+        (synthesis / "meta" / "anchordream_episodes.json").read_text()) if e["source"] == "synthetic"}
+    truth = read_truth(out / "truth", camera)
+    missing = [t["id"] for t in truth if t["id"] not in generated]
+    if missing:
+        raise SystemExit(f"the synthetic row has no episode of truth trajectories {missing[:3]}: the hybrid row "
+                         f"needs both of the same expansion")
+    quiet_lerobot()
+    reader = get_manager().create("dataset_reader", "lerobot", cameras={camera: f"observation.images.{camera}"})
+    table = LeRobotDataset("local/truth", root=out / "truth" / "lerobot", video_backend="pyav").hf_dataset.with_format("numpy")
+    episode, state, action = (np.asarray(table[k]) for k in ("episode_index", "observation.state", "action"))
+    names = list(json.loads((out / "truth" / "lerobot" / "meta" / "info.json").read_text())
+                 ["features"]["observation.state"]["names"])
+    text = task_spec(TASK).text
+
+    def episodes():
+        for t in truth:
+            frames = reader.read_videos(synthesis, [generated[t["id"]]], [camera])[0][camera]
+            if len(frames) != len(t["frames"]):
+                raise SystemExit(f"trajectory {t['id']}: {len(frames)} generated frames against "
+                                 f"{len(t['frames'])} in its truth replay")
+            rows = episode == t["episode_index"]
+            yield {"videos": {camera: with_generated_robot(t["frames"], frames, t["labels"], index["labels"]["robot"],
+                                                           t["cube_label"])},
+                   "state": state[rows], "action": action[rows], "task": text,
+                   "state_names": names, "action_names": names,
+                   "provenance": {"trajectory": t["id"], "seed_id": t["seed_id"]}}
+
+    part, tmp = target.with_name("hybrid-replays"), target.with_name(target.name + ".tmp")
+    for folder in (part, tmp):
+        shutil.rmtree(folder, ignore_errors=True)
+    log(f"writing {target.name}: {seeds.name} + the truth replays with the generated robot")
+    get_manager().create("dataset_writer", "lerobot").write(part, episodes(), index["fps"], robot_type="panda")
+    written = [v[camera] for v in reader.read_videos(part, list(range(len(truth))), [camera])]
+    atomic_json(out / "hybrid_vs_truth.json", against_truth(out, truth, written, "hybrid"))
+    sheet_of_rows(out / "rows_frames.png", truth[0], written[0],
+                  reader.read_videos(synthesis, [generated[truth[0]["id"]]], [camera])[0][camera])
+    with contextlib.redirect_stderr(io.StringIO()):   # its progress bars
+        aggregate_datasets([f"local/{seeds.name}", f"local/{part.name}"], f"local/{target.name}",
+                           roots=[seeds, part], aggr_root=tmp)
+    tmp.rename(target)
+    shutil.rmtree(part)
+    return target
+
+
+def atomic_json(path: Path, value) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(value, indent=1))
+    tmp.replace(path)
+
+
+def sheet_of_rows(path: Path, truth: dict, hybrid, synthetic) -> None:
+    """``rows_frames.png``: one trajectory as the truth, hybrid and synthetic rows train on it,
+    frame by frame (each column: truth above, hybrid, synthetic below)."""
+    import numpy as np
+
+    from anchordream.video import contact_sheet
+
+    n = min(len(truth["frames"]), len(hybrid), len(synthetic))
+    frames = np.concatenate([truth["frames"][:n], hybrid[:n], synthetic[:n]], axis=1)
+    contact_sheet(frames, path, columns=8, max_frames=8,
+                  title=f"{truth['id']}: truth / hybrid / synthetic")
+
+
 def datasets(out: Path, c: dict, rows: list[str]) -> dict[str, Path]:
     folder = out / "datasets"
     folder.mkdir(exist_ok=True)
     made = {}
-    if {"seeds", "truth"} & set(rows):
+    if {"seeds", *TRUTH_ROWS} & set(rows):
         made["seeds"] = seed_dataset(out, c, folder / "seeds", list(range(c["seeds"])))
     if "truth" in rows:
         made["truth"] = truth_dataset(out, made["seeds"], folder / "truth")
-    if "synthetic" in rows:
+    if {"synthetic", "hybrid"} & set(rows):
         made["synthetic"] = synthesize(out, c)
+    if "hybrid" in rows:
+        made["hybrid"] = hybrid_dataset(out, made["seeds"], folder / "hybrid")
     if "more_seeds" in rows:
         made["more_seeds"] = seed_dataset(out, c, folder / "more_seeds", None)
     check_one_space(made)
@@ -263,34 +369,44 @@ def synthetic_against_truth(out: Path) -> dict:
     done = out / "synthetic_vs_truth.json"
     if done.is_file():
         return json.loads(done.read_text())
-    import numpy as np
-    from anchordream_robosuite.fidelity import MOMENTS, ColourDetector, cube_errors, framewise_psnr, median_finite_aware
     from anchordream_robosuite.replay import read_truth
 
     from anchordream.plugins import get_manager
-    from anchordream.trajectory import load_trajectories
 
-    cam, detector = camera(out), ColourDetector()
     truth = {e["id"]: e for e in read_truth(out / "truth")}
     dataset = out / "synthesis" / "dataset"
     entries = [e for e in json.loads((dataset / "meta" / "anchordream_episodes.json").read_text())
                if e["source"] == "synthetic" and e["id"] in truth]
     reader = get_manager().create("dataset_reader", "lerobot", cameras={"agentview": "observation.images.agentview"})
     videos = reader.read_videos(dataset, [e["episode_index"] for e in entries])
+    summary = against_truth(out, [truth[e["id"]] for e in entries], [v["agentview"] for v in videos], "synthetic")
+    done.write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def against_truth(out: Path, truth: list[dict], videos: list, name: str) -> dict:
+    """``videos`` (decoded from a row's dataset) against ``truth`` (the replays of the same
+    trajectories, :func:`~anchordream_robosuite.replay.read_truth`): the cube's median error at
+    the first frame, grasp and end, the frames showing one, the mean frame PSNR; the truth
+    videos through the same detector beside them (the detector's own error)."""
+    import numpy as np
+    from anchordream_robosuite.fidelity import MOMENTS, ColourDetector, cube_errors, framewise_psnr, median_finite_aware
+
+    from anchordream.trajectory import load_trajectories
+
+    cam, detector = camera(out), ColourDetector()
     trajectories = {t.id: t for t in load_trajectories(out / "synthesis" / "trajectories")}
-    measured = {"synthetic": [], "truth": []}
+    measured = {name: [], "truth": []}
     psnr = []
-    for e, video in zip(entries, videos):
-        t, frames = truth[e["id"]], video["agentview"]
-        measured["synthetic"].append(cube_errors(cam, t, frames, trajectories[e["id"]], detector))
-        measured["truth"].append(cube_errors(cam, t, t["frames"], trajectories[e["id"]], detector))
+    for t, frames in zip(truth, videos):
+        measured[name].append(cube_errors(cam, t, frames, trajectories[t["id"]], detector))
+        measured["truth"].append(cube_errors(cam, t, t["frames"], trajectories[t["id"]], detector))
         n = min(len(frames), len(t["frames"]))
         psnr.append(float(np.mean(framewise_psnr(frames[:n], t["frames"][:n]))))
-    summary = {"episodes": len(entries), "frame_psnr": float(np.mean(psnr)) if psnr else float("nan")}
+    summary = {"episodes": len(truth), "frame_psnr": float(np.mean(psnr)) if psnr else float("nan")}
     for name, rows in measured.items():
         summary[name] = {**{f"{m}_cm": median_finite_aware(np.array([r[f"{m}_cm"] for r in rows])) for m in MOMENTS},
                          "found": float(np.mean([r["found"] for r in rows])) if rows else float("nan")}
-    done.write_text(json.dumps(summary, indent=1))
     return summary
 
 
@@ -318,9 +434,19 @@ def interrupted_seconds(folder: Path, output: Path) -> float:
     return max(0.0, last.stat().st_mtime - started) if last.is_file() else 0.0
 
 
-def train(out: Path, c: dict, row: str, dataset: Path) -> dict:
-    """``lerobot-train`` on ``dataset`` to ``c['steps']``, from its last checkpoint when there is one."""
-    folder = out / "policies" / row
+def policy_folder(out: Path, row: str, seed: int) -> Path:
+    """One training of ``row`` (training seed ``seed``): its checkpoints, times and rollouts."""
+    legacy = out / "policies" / row / "train"
+    if legacy.is_dir():   # one training per row, before --train-seeds
+        raise SystemExit(f"{legacy.parent} holds one training in the layout before --train-seeds: move its "
+                         f"contents into {legacy.parent / 'seed-0'} (it was trained with --seed=0), or give another --out")
+    return out / "policies" / row / f"seed-{seed}"
+
+
+def train(out: Path, c: dict, row: str, seed: int, dataset: Path) -> dict:
+    """``lerobot-train`` on ``dataset`` to ``c['steps']`` with training seed ``seed``, from its last
+    checkpoint when there is one."""
+    folder = policy_folder(out, row, seed)
     folder.mkdir(parents=True, exist_ok=True)
     output = folder / "train"
     final = output / "checkpoints" / f"{c['steps']:06d}" / "pretrained_model"
@@ -336,7 +462,7 @@ def train(out: Path, c: dict, row: str, dataset: Path) -> dict:
         else:
             shutil.rmtree(output, ignore_errors=True)   # a start that saved no checkpoint
             cmd = [BIN / "lerobot-train", f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
-                   *POLICY, f"--steps={c['steps']}", f"--batch_size={c['batch']}", f"--save_freq={c['save_every']}",
+                   *POLICY, f"--seed={seed}", f"--steps={c['steps']}", f"--batch_size={c['batch']}", f"--save_freq={c['save_every']}",
                    f"--log_freq={max(c['steps'] // 20, 1)}", _no_tracker(), f"--output_dir={output}"]
         (folder / SITTING).write_text(json.dumps({"started": time.time()}))
         started = time.perf_counter()
@@ -344,12 +470,12 @@ def train(out: Path, c: dict, row: str, dataset: Path) -> dict:
         seconds += time.perf_counter() - started
         timing.write_text(json.dumps({"seconds": seconds}))
         (folder / SITTING).unlink()
-        log(f"{row}: trained to {c['steps']} steps ({seconds:.0f} s in all)")
+        log(f"{row} seed {seed}: trained to {c['steps']} steps ({seconds:.0f} s in all)")
     return {"checkpoint": str(final), "steps": c["steps"], "seconds": seconds}
 
 
-def rollouts(out: Path, c: dict, row: str, checkpoint: str) -> dict:
-    folder = out / "policies" / row
+def rollouts(out: Path, c: dict, row: str, seed: int, checkpoint: str) -> dict:
+    folder = policy_folder(out, row, seed)
     done = folder / "rollouts.json"
     if done.is_file():
         return json.loads(done.read_text())
@@ -358,7 +484,7 @@ def rollouts(out: Path, c: dict, row: str, checkpoint: str) -> dict:
     started = time.perf_counter()
     result = rollout(checkpoint, TASK, seeds=list(range(EVAL_SEED, EVAL_SEED + c["episodes"])),
                      placement_range=c["placement_range"], videos=c["videos"], out=folder / "rollouts",
-                     max_seconds=c["max_seconds"], log=lambda line: log(f"{row}: {line}"))
+                     max_seconds=c["max_seconds"], log=lambda line: log(f"{row} seed {seed}: {line}"))
     summary = {"successes": [bool(s) for s in result.successes], "seeds": list(result.seeds),
                "videos": [str(p) for p in result.videos], "seconds": time.perf_counter() - started}
     done.write_text(json.dumps(summary, indent=1))
@@ -376,6 +502,17 @@ def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def pooled(per_seed: dict[int, list[bool]]) -> dict:
+    """A row's success over its training seeds' rollouts pooled, with Wilson's interval of the
+    pool (the rollouts' own noise; the trainings' spread is each seed's rate beside it)."""
+    wins = {seed: sum(map(bool, s)) for seed, s in per_seed.items()}
+    n = sum(len(s) for s in per_seed.values())
+    low, high = wilson(sum(wins.values()), n)
+    return {"success": sum(wins.values()), "n": n, "rate": sum(wins.values()) / n if n else 0.0,
+            "low": low, "high": high,
+            "per_seed": {str(seed): {"success": w, "n": len(per_seed[seed])} for seed, w in wins.items()}}
+
+
 def goals(table: dict) -> list[tuple[str, bool | None, str]]:
     out = []
     if {"seeds", "truth"} <= set(table):
@@ -391,30 +528,36 @@ def goals(table: dict) -> list[tuple[str, bool | None, str]]:
     return out
 
 
-def quality_line(q: dict) -> str:
-    syn, t = q["synthetic"], q["truth"]
-    return (f"The synthetic row's {q['episodes']} episodes against the truth replays of the same trajectories "
-            f"(`synthetic_vs_truth.json`): median cube error {syn['first_cm']:.1f} / {syn['grasp_cm']:.1f} / "
+def quality_line(q: dict, name: str = "synthetic") -> str:
+    syn, t = q[name], q["truth"]
+    return (f"The {name} row's {q['episodes']} episodes against the truth replays of the same trajectories "
+            f"(`{name}_vs_truth.json`): median cube error {syn['first_cm']:.1f} / {syn['grasp_cm']:.1f} / "
             f"{syn['end_cm']:.1f} cm at the first frame / grasp / end, the cube found in {syn['found']:.0%} of "
             f"frames, frame PSNR {q['frame_psnr']:.1f} dB; the truth videos through the same detector "
             f"{t['first_cm']:.1f} / {t['grasp_cm']:.1f} / {t['end_cm']:.1f} cm.")
 
 
-def report(out: Path, c: dict, rows: dict, timings: dict, quality: dict | None = None) -> str:
+def report(out: Path, c: dict, rows: dict, timings: dict, quality: dict[str, dict]) -> str:
     names = labels(c)
     lines = [f"# Does synthetic data help a policy? robosuite {TASK}", "",
-             f"ACT (`{' '.join(POLICY)}`), {c['steps']} steps of batch {c['batch']} on every row; "
-             f"{c['episodes']} rollouts per row from held-out initial states (episode seeds {EVAL_SEED}.., the cube "
-             f"within +-{c['placement_range'] * 100:.0f} cm), at most {c['max_seconds']:.0f} s each; success: "
-             f"the task's own check.", "",
-             "| row | episodes (frames) | success | Wilson 95% | training steps | training wall | rollouts |",
-             "|---|---|---|---|---|---|---|"]
+             f"ACT (`{' '.join(POLICY)}`), {c['steps']} steps of batch {c['batch']} on every row, trained once "
+             f"per training seed ({', '.join(map(str, c['train_seeds']))}: `--seed`); each training's policy "
+             f"rolled out {c['episodes']} times from the same held-out initial states (episode seeds {EVAL_SEED}.., "
+             f"the cube within +-{c['placement_range'] * 100:.0f} cm), at most {c['max_seconds']:.0f} s each; "
+             f"success: the task's own check, pooled over the training seeds (Wilson's interval is the pool's; "
+             f"the seeds' own rates show the trainings' spread).", "",
+             "| row | episodes (frames) | success | Wilson 95% | per training seed | training steps | training wall | rollouts |",
+             "|---|---|---|---|---|---|---|---|"]
     for row, r in rows.items():
+        seeds = ", ".join(f"{s['success']}/{s['n']}" for s in r["per_seed"].values())
         lines.append(f"| {names[row]} | {r['episodes']} ({r['frames']}) | {r['success']}/{r['n']} = {r['rate']:.0%} | "
-                     f"[{r['low']:.0%}, {r['high']:.0%}] | {r['steps']} | {r['train_seconds'] / 60:.1f} min | "
+                     f"[{r['low']:.0%}, {r['high']:.0%}] | {seeds} | {r['steps']} | {r['train_seconds'] / 60:.1f} min | "
                      f"{r['n']} ({r['rollout_seconds'] / 60:.1f} min) |")
-    if quality:
-        lines += ["", quality_line(quality)]
+    for name, q in quality.items():
+        lines += ["", quality_line(q, name)]
+    if (out / "rows_frames.png").is_file():
+        lines += ["", "One trajectory as the truth, hybrid and synthetic rows train on it:", "",
+                  "![truth / hybrid / synthetic](rows_frames.png)"]
     lines += ["", "## Goals", ""]
     for text, met, detail in goals(rows):
         lines.append(f"- {'MET' if met else 'MISSED'}: {text} ({detail})")
@@ -426,13 +569,13 @@ def report(out: Path, c: dict, rows: dict, timings: dict, quality: dict | None =
 
 
 def sheets(out: Path, c: dict, table: dict) -> None:
-    """``rollouts_<row>.png``: each row's first kept rollout, frame by frame."""
+    """``rollouts_<row>.png``: each row's first kept rollout (its first training seed's), frame by frame."""
     from anchordream.video import contact_sheet, read_video
 
     for row, r in table.items():
         if r["videos"]:
             frames, _ = read_video(r["videos"][0])
-            done = json.loads((out / "policies" / row / "rollouts.json").read_text())
+            done = json.loads((policy_folder(out, row, c["train_seeds"][0]) / "rollouts.json").read_text())
             verdict = "success" if done["successes"][0] else "failure"
             contact_sheet(frames, out / f"rollouts_{row}.png", columns=10, max_frames=20,
                           title=f"{labels(c)[row]}: rollout seed {done['seeds'][0]}, {verdict}")
@@ -453,13 +596,15 @@ def main(argv=None) -> int:
     parser.add_argument("--video-encoding", choices=list(ENCODINGS), default="lerobot",
                         help="how the rows' datasets encode their videos (not the truth replay's: rows seeds, "
                              "synthetic and more_seeds); keep one run's --out to one encoding")
+    parser.add_argument("--train-seeds", type=int, nargs="+", default=[0],
+                        help="train every row once per seed (lerobot-train --seed); a row's success pools them")
     parser.add_argument("--train-only", action="store_true", help="stop after training (rollouts another time)")
     parser.add_argument("--reduced", action="store_true", help="the test suite's plumbing check (numbers mean nothing)")
     args = parser.parse_args(argv)
     c = config(args)
-    if c["video"] and "truth" in args.rows:
+    if c["video"] and set(TRUTH_ROWS) & set(args.rows):
         parser.error("--video-encoding re-encodes the rows this script writes; the truth replay keeps LeRobot's "
-                     "default encoding: leave truth out of --rows, or --video-encoding lerobot")
+                     "default encoding: leave truth and hybrid out of --rows, or --video-encoding lerobot")
     out = args.out.resolve()
     kept = out / "encoding.json"   # one --out, one encoding: another would mix datasets and policies
     if kept.is_file() and json.loads(kept.read_text()) != c["video"]:
@@ -477,33 +622,40 @@ def main(argv=None) -> int:
 
     rows = list(args.rows)
     timed("record", record_seeds, out, c)
-    if {"truth", "synthetic"} & set(rows):
+    if {"truth", "synthetic", "hybrid"} & set(rows):
         expansion = timed("expand", expand, out, c)
         log(f"expansion: {expansion.get('accepted', expansion)} accepted")
-    if "truth" in rows:
+    if set(TRUTH_ROWS) & set(rows):
         truth = timed("truth", replay_truth, out, c)
         replayed = truth["episodes"]
         log(f"truth: {sum(e['success'] for e in replayed)}/{len(replayed)} replays succeed")
     made = timed("datasets", datasets, out, c, rows)
-    # the synthetic episodes against the truth of the same trajectories, wherever a replay is there
-    quality = synthetic_against_truth(out) if "synthetic" in rows and (out / "truth" / "index.json").is_file() else None
-    if quality:
-        log(quality_line(quality))
-    trained = {row: timed(f"train {row}", train, out, c, row, made[row]) for row in rows}
+    # the synthetic (and hybrid) episodes against the truth of the same trajectories, wherever a replay is there
+    quality = {}
+    if "synthetic" in rows and (out / "truth" / "index.json").is_file():
+        quality["synthetic"] = synthetic_against_truth(out)
+    if "hybrid" in rows:
+        quality["hybrid"] = json.loads((out / "hybrid_vs_truth.json").read_text())
+    for name, q in quality.items():
+        log(quality_line(q, name))
+    seeds = c["train_seeds"]
+    # seed by seed, every row: a sitting stopped early leaves whole seeds of the table, not whole rows
+    trained = {(row, s): timed(f"train {row} seed {s}", train, out, c, row, s, made[row]) for s in seeds for row in rows}
     if args.train_only:
         return 0
-    done = {row: timed(f"rollouts {row}", rollouts, out, c, row, trained[row]["checkpoint"]) for row in rows}
+    done = {(row, s): timed(f"rollouts {row} seed {s}", rollouts, out, c, row, s, trained[row, s]["checkpoint"])
+            for s in seeds for row in rows}
     table = {}
     for row in rows:
-        wins, n = sum(done[row]["successes"]), len(done[row]["successes"])
-        low, high = wilson(wins, n)
-        table[row] = {**episode_counts(made[row]), "success": wins, "n": n, "rate": wins / n if n else 0.0,
-                      "low": low, "high": high, "steps": trained[row]["steps"],
-                      "train_seconds": trained[row]["seconds"], "rollout_seconds": done[row]["seconds"],
-                      "videos": done[row]["videos"], "dataset": str(made[row])}
+        table[row] = {**episode_counts(made[row]), **pooled({s: done[row, s]["successes"] for s in seeds}),
+                      "steps": c["steps"], "train_seconds": sum(trained[row, s]["seconds"] for s in seeds),
+                      "rollout_seconds": sum(done[row, s]["seconds"] for s in seeds),
+                      "videos": [v for s in seeds for v in done[row, s]["videos"]], "dataset": str(made[row])}
     sheets(out, c, table)
-    (out / "results.json").write_text(json.dumps({"config": c, "policy": POLICY, "rows": table, "synthetic_vs_truth": quality,
-                                                  "goals": goals(table)}, indent=1))
+    (out / "results.json").write_text(json.dumps({"config": c, "policy": POLICY, "rows": table,
+                                                  "synthetic_vs_truth": quality.get("synthetic"),
+                                                  "hybrid_vs_truth": quality.get("hybrid"), "goals": goals(table)},
+                                                 indent=1))
     text = report(out, c, table, timings, quality)
     (out / "report.md").write_text(text)
     print(text)

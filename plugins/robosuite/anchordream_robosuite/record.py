@@ -38,6 +38,7 @@ import numpy as np
 
 from anchordream.errors import AnchorDreamError
 
+from .encoding import HELP, lerobot_writer, video_encoding
 from .scene import CONTROL_FREQ, make_env, robot_state, seed_scene, task_spec
 
 DEFAULT_CAMERAS = ("agentview", "robot0_eye_in_hand")
@@ -156,21 +157,23 @@ def lerobot_episodes(episodes: list[dict], task: str, every: int = 1) -> list[di
 
 def record(task: str, out: str | Path, *, episodes: int = 10, seed: int = 0, cameras=DEFAULT_CAMERAS,
            width: int = 128, height: int = 128, lerobot: bool = True, max_attempts: int | None = None,
-           placement_range: float | None = None, every: int = 1, log=print) -> dict:
+           placement_range: float | None = None, every: int = 1, video: dict | None = None, log=print) -> dict:
     """Record ``episodes`` successful scripted demos of ``task`` into ``out``; returns the summary.
     ``placement_range``: the objects' placement half range (metres; None: the task's own);
-    ``every``: the LeRobot dataset keeps every ``every``-th control step."""
+    ``every``: the LeRobot dataset keeps every ``every``-th control step; ``video``: its encoding
+    (the lerobot writer's ``video`` parameter; None: LeRobot's default)."""
     from .cameras import write_calibrations
 
     task_spec(task)
     if every < 1 or CONTROL_FREQ % every:
         raise AnchorDreamError(f"--every {every} must divide the {CONTROL_FREQ} Hz control rate "
                                "(a LeRobot dataset needs a whole fps): use 1, 2, 4, 5, 10 or 20")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     cameras = list(cameras)
     if lerobot and not cameras:
         raise AnchorDreamError("a LeRobot dataset needs camera videos; name --cameras or pass --no-lerobot")
+    writer = lerobot_writer(True, video) if lerobot else None   # its video parameter checked before recording
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     env = make_env(task, cameras=cameras, width=width, height=height, placement_range=placement_range)
     kept, attempts = [], []
     limit = max_attempts if max_attempts is not None else 2 * episodes
@@ -194,9 +197,6 @@ def record(task: str, out: str | Path, *, episodes: int = 10, seed: int = 0, cam
         write_calibrations(env, cameras, width, height, out / "cameras")
         written["cameras"] = str(out / "cameras")
     if lerobot:
-        from anchordream.plugins import get_manager
-
-        writer = get_manager().create("dataset_writer", "lerobot", overwrite=True)
         writer.write(out / "lerobot", lerobot_episodes(kept, task, every), CONTROL_FREQ // every,
                      robot_type="panda")
         written["lerobot"] = str(out / "lerobot")
@@ -224,11 +224,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="place the objects within +-this many metres of the table centre (Lift's own: 0.03)")
     parser.add_argument("--every", type=int, default=1,
                         help="keep every N-th control step in the LeRobot dataset (4: 5 fps)")
+    parser.add_argument("--video", type=video_encoding, default=None, metavar="CODEC[:PIX_FMT[:CRF]]", help=HELP)
     args = parser.parse_args(argv)
     try:
         summary = record(args.task, args.out, episodes=args.episodes, seed=args.seed, cameras=args.cameras,
                          width=args.width, height=args.height, lerobot=not args.no_lerobot,
-                         placement_range=args.placement_range, every=args.every)
+                         placement_range=args.placement_range, every=args.every, video=args.video)
     except AnchorDreamError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -43,6 +43,7 @@ from anchordream import atomic
 from anchordream.errors import AnchorDreamError
 from anchordream.trajectory import Trajectory, load_trajectories
 
+from .encoding import HELP, lerobot_writer, video_encoding
 from .evaluate import CONTROLLER_LAG_S, Evaluator
 from .masks import geom_labels, label_image, object_body
 from .scene import CONTROL_FREQ, object_poses, observe, robot_state, task_spec
@@ -139,11 +140,11 @@ def _save_truth(path: Path, rows: list[dict], cameras: Sequence[str], trajectory
 
 def replay(task: str, seed_file: str | Path, trajectories: Sequence[Trajectory],
            seeds: Mapping[str, Trajectory] | None, out: str | Path, cameras: Sequence[str] = ("agentview",),
-           width: int = 96, height: int = 96, overwrite: bool = False, log=print) -> dict:
+           width: int = 96, height: int = 96, overwrite: bool = False, video: dict | None = None,
+           log=print) -> dict:
     """Replay ``trajectories`` of ``task`` (``seeds``: their segmented seeds by id) from the
-    recorded ``seed_file`` and write their truth into ``out``; returns the index."""
-    from anchordream.plugins import get_manager
-
+    recorded ``seed_file`` and write their truth into ``out``; returns the index; ``video``: the
+    encoding of its LeRobot videos (the lerobot writer's ``video`` parameter; None: LeRobot's)."""
     from .cameras import write_calibrations
 
     spec = task_spec(task)
@@ -157,6 +158,7 @@ def replay(task: str, seed_file: str | Path, trajectories: Sequence[Trajectory],
         raise AnchorDreamError("a truth video needs a camera; name one with --cameras")
     fps = _fps(trajectories)
     objects = {key: object_body(body) for key, body in spec.objects.items()}
+    writer = lerobot_writer(overwrite, video)   # its video parameter checked before the simulator starts
     try:
         evaluator = Evaluator(task, seed_file, cameras=cameras, width=width, height=height, segmentation=True,
                               lead=CONTROLLER_LAG_S)
@@ -185,7 +187,6 @@ def replay(task: str, seed_file: str | Path, trajectories: Sequence[Trajectory],
                     log(f"{traj.id}: {len(traj)} frames, {'success' if outcome.success else 'failure'}")
                     yield _episode(traj, recorder.rows, cameras, spec.text)
 
-            writer = get_manager().create("dataset_writer", "lerobot", overwrite=overwrite)
             writer.write(stage / "lerobot", episodes(), fps, robot_type="panda")
             write_calibrations(evaluator.env, cameras, width, height, stage / "cameras")
             index = {"task": task, "seed_file": str(seed_file), "fps": fps,
@@ -258,6 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--per-seed", type=int, default=None,
                         help="replay the first N trajectories of each seed only (a sample spread over the seeds)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    parser.add_argument("--video", type=video_encoding, default=None, metavar="CODEC[:PIX_FMT[:CRF]]", help=HELP)
     args = parser.parse_args(argv)
     try:
         task_spec(args.task)
@@ -268,7 +270,8 @@ def main(argv: list[str] | None = None) -> int:
         segmented = run / "expand" / "seeds"
         seeds = {t.id: t for t in load_trajectories(segmented)} if segmented.is_dir() else {}
         index = replay(args.task, seed_folder / f"{args.task}.hdf5", trajectories, seeds, args.out,
-                       cameras=args.cameras, width=args.width, height=args.height, overwrite=args.overwrite)
+                       cameras=args.cameras, width=args.width, height=args.height, overwrite=args.overwrite,
+                       video=args.video)
     except AnchorDreamError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -25,7 +25,7 @@ pytest.importorskip("lerobot", reason="LeRobot is not installed")
 pytestmark = pytest.mark.xdist_group("policy")
 
 SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "policy.py"
-ROWS = ("seeds", "truth", "synthetic", "more_seeds")
+ROWS = ("seeds", "truth", "synthetic", "hybrid", "more_seeds")
 
 
 def _run(out: Path) -> subprocess.CompletedProcess:
@@ -50,12 +50,15 @@ def test_the_reduced_policy_benchmark_trains_and_rolls_out_every_row_in_one_acti
     results = json.loads((out / "results.json").read_text())
     rows = results["rows"]
     assert list(rows) == list(ROWS)
-    assert {r: rows[r]["episodes"] for r in ROWS} == {"seeds": 1, "truth": 2, "synthetic": 2, "more_seeds": 2}
+    assert {r: rows[r]["episodes"] for r in ROWS} == {"seeds": 1, "truth": 2, "synthetic": 2, "hybrid": 2,
+                                                        "more_seeds": 2}
     for row in ROWS:
         r = rows[row]
         assert r["n"] == 1 and r["success"] in (0, 1) and r["steps"] == 2 and 0 <= r["low"] <= r["high"] <= 1
+        assert r["per_seed"] == {"0": {"success": r["success"], "n": 1}}
         assert len(r["videos"]) == 1 and Path(r["videos"][0]).is_file()
-        assert (out / "policies" / row / "train" / "checkpoints" / "000002" / "pretrained_model").is_dir()
+        trained = out / "policies" / row / "seed-0" / "train" / "checkpoints" / "000002" / "pretrained_model"
+        assert json.loads((trained / "train_config.json").read_text())["seed"] == 0
     # one action space: the seed episodes' action is their own next state in every row, as
     # the synthetic episodes' is; the truth's is the trajectory's next frame (what the replay
     # steered to), within the joint controller's tracking of the state it reached
@@ -67,7 +70,7 @@ def test_the_reduced_policy_benchmark_trains_and_rolls_out_every_row_in_one_acti
         assert ds.meta.features["action"]["names"] == names == ds.meta.features["observation.state"]["names"]
         for e in np.unique(episode):
             s, a = state[episode == e], action[episode == e]
-            tolerance = 0.1 if row == "truth" and e >= 1 else 1e-5
+            tolerance = 0.1 if row in ("truth", "hybrid") and e >= 1 else 1e-5
             assert np.abs(a[:-1] - s[1:]).max() < tolerance, (row, e)
     sources = json.loads((Path(rows["synthetic"]["dataset"]) / "meta" / "anchordream_episodes.json").read_text())
     assert [s["source"] for s in sources] == ["seed", "synthetic"]
@@ -79,6 +82,10 @@ def test_the_reduced_policy_benchmark_trains_and_rolls_out_every_row_in_one_acti
     assert quality["episodes"] == 1 and quality["truth"]["found"] > 0.9
     assert max(quality["truth"][f"{m}_cm"] for m in ("first", "grasp", "end")) < 2.0
     assert 0 <= quality["synthetic"]["found"] <= 1 and "against the truth replays" in report
+    # the hybrid row: the truth replay's state and action (checked above), measured like the synthetic
+    hybrid = results["hybrid_vs_truth"]
+    assert hybrid["episodes"] == 1 and hybrid["truth"] == quality["truth"] and "The hybrid row's" in report
+    assert (out / "rows_frames.png").is_file()
 
     # a second run keeps every finished stage: nothing trained or rolled out again
     again = _run(out)
@@ -128,3 +135,44 @@ def test_a_killed_training_sitting_counts_the_time_up_to_the_checkpoint_it_kept(
     (folder / SITTING).write_text(json.dumps({"started": 1000.0}))
     assert interrupted_seconds(folder, output) == 120.0          # started, saved its checkpoint 2 min later
     assert not (folder / SITTING).exists() and interrupted_seconds(folder, output) == 0.0   # counted once
+
+
+def test_the_hybrid_frame_is_the_truth_but_for_the_robot_grown_by_a_pixel_and_keeps_the_cube():
+    sys.path.insert(0, str(SCRIPT.parent))
+    from policy import with_generated_robot
+
+    truth, generated = np.zeros((2, 8, 8, 3), np.uint8), np.full((2, 8, 8, 3), 200, np.uint8)
+    labels = np.zeros((2, 8, 8), np.int32)
+    labels[0, 2:4, 2:4] = 1          # the robot in frame 0
+    labels[0, 4, 2] = 2              # the cube beside it, inside the grown robot
+    labels[1, 7, 7] = 1              # frame 1: the robot in a corner, not grown across frames
+    out = with_generated_robot(truth, generated, labels, robot=1, keep=2)
+    taken = out[..., 0] == 200
+    expected = np.zeros((2, 8, 8), bool)
+    expected[0, 1:5, 1:5] = True
+    expected[0, 4, 2] = False
+    expected[1, 6:, 6:] = True
+    np.testing.assert_array_equal(taken, expected)
+    assert set(np.unique(out)) == {0, 200}
+    with pytest.raises(ValueError, match="disagree"):
+        with_generated_robot(truth, generated[:, :4], labels, robot=1, keep=2)
+
+
+def test_a_rows_success_pools_its_training_seeds_and_keeps_each_seeds_own():
+    sys.path.insert(0, str(SCRIPT.parent))
+    from policy import pooled, wilson
+
+    row = pooled({0: [True, False, False, False], 3: [True, True, False, False]})
+    assert (row["success"], row["n"], row["rate"]) == (3, 8, 3 / 8)
+    assert (row["low"], row["high"]) == wilson(3, 8)
+    assert row["per_seed"] == {"0": {"success": 1, "n": 4}, "3": {"success": 2, "n": 4}}
+
+
+def test_a_folder_of_one_training_per_row_is_refused_with_what_to_move(tmp_path):
+    sys.path.insert(0, str(SCRIPT.parent))
+    from policy import policy_folder
+
+    assert policy_folder(tmp_path, "seeds", 2) == tmp_path / "policies" / "seeds" / "seed-2"
+    (tmp_path / "policies" / "seeds" / "train").mkdir(parents=True)
+    with pytest.raises(SystemExit, match="move its contents into .*seeds/seed-0"):
+        policy_folder(tmp_path, "seeds", 0)

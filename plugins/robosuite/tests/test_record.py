@@ -59,3 +59,31 @@ def test_unknown_task_is_a_one_line_error(tmp_path, capsys):
     assert main(["Door", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: unknown robosuite task 'Door'") and "\n" not in err
+
+
+def test_video_option_parses_and_an_unencodable_one_is_refused_before_anything_is_written(tmp_path, capsys):
+    import argparse
+
+    from anchordream_robosuite.encoding import video_encoding
+    from anchordream_robosuite.record import main
+
+    assert video_encoding("h264:yuv444p:10") == {"codec": "h264", "pix_fmt": "yuv444p", "crf": 10}
+    assert video_encoding("hevc") == {"codec": "hevc"}
+    for bad in ("h264:yuv444p:ten", "h264::10", "a:b:1:2"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            video_encoding(bad)
+    out = tmp_path / "seeds"
+    assert main(["Lift", str(out), "--episodes", "1", "--video", "libsvtav1:yuv444p"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "SVT-AV1 encodes yuv420p" in err and "codec: h264 with pix_fmt: yuv444p" in err and "\n" not in err
+    assert not out.exists()
+
+
+def test_the_recorder_writes_its_lerobot_videos_in_the_encoding_asked_for(tmp_path):
+    from anchordream_robosuite.record import record
+
+    out = tmp_path / "seeds"
+    record("Lift", out, episodes=1, cameras=["agentview"], width=32, height=32, every=4,
+           video={"codec": "h264", "pix_fmt": "yuv444p", "crf": 10}, log=lambda *_: None)
+    info = json.loads((out / "lerobot" / "meta" / "info.json").read_text())["features"]["observation.images.agentview"]
+    assert (info["info"]["video.codec"], info["info"]["video.pix_fmt"]) == ("h264", "yuv444p")
