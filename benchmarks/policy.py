@@ -67,7 +67,7 @@ from validity import BIN, MAX_TEXT, camera, log, run, table_height, write_manife
 
 TASK = "Lift"
 ROWS = ("seeds", "truth", "synthetic", "hybrid", "more_seeds")
-#: rows whose datasets hold the truth replay's videos, which keep LeRobot's default encoding
+#: rows whose datasets hold the truth replay's videos
 TRUTH_ROWS = ("truth", "hybrid")
 #: episode seeds of the held-out initial states (the recordings use 0, 1, ...; the Lift demo 1000 on)
 EVAL_SEED = 100_000
@@ -81,9 +81,10 @@ POLICY = ["--policy.type=act", "--policy.device=cpu", "--policy.push_to_hub=fals
           "--policy.chunk_size=10", "--policy.n_action_steps=5", "--num_workers=0"]
 
 
-#: ``--video-encoding``: how the rows' datasets encode their camera videos (the lerobot writer's
-#: ``video`` parameter). ``lerobot``: LeRobot's default, SVT-AV1 4:2:0 at CRF 30, which halves the
-#: colour resolution a 96x96 policy sees; ``h264-444``: H.264 4:4:4 at CRF 10 (full-resolution colour)
+#: ``--video-encoding``: how every video this script writes is encoded (the recording, the truth
+#: replay, the rows' datasets: the lerobot writer's ``video`` parameter). ``lerobot``: LeRobot's
+#: default, SVT-AV1 4:2:0 at CRF 30, which halves the colour resolution a 96x96 policy sees;
+#: ``h264-444``: H.264 4:4:4 at CRF 10 (full-resolution colour)
 ENCODINGS = {"lerobot": None, "h264-444": {"codec": "h264", "pix_fmt": "yuv444p", "crf": 10}}
 
 
@@ -152,14 +153,29 @@ def manifest(out: Path, c: dict, *, episodes: list[int] | None) -> dict:
     return m
 
 
+def video_option(c: dict) -> list[str]:
+    """The recorder's and the replay's ``--video`` for this run's encoding (none: LeRobot's)."""
+    from anchordream_robosuite.encoding import option
+
+    return ["--video", option(c["video"])] if c["video"] else []
+
+
+def same_encoding(summary: dict, c: dict, what: Path) -> dict:
+    """``summary`` (the recorder's or the replay's) written in this run's video encoding, else the run stops."""
+    if summary.get("video") != c["video"]:
+        raise SystemExit(f"{what} was written with video encoding {summary.get('video')}, this run asks for "
+                         f"{c['video']}: give another --out")
+    return summary
+
+
 def record_seeds(out: Path, c: dict) -> dict:
     summary = out / "seed" / "record.json"
     total = c["seeds"] + c["more_seeds"]
     if not (summary.is_file() and json.loads(summary.read_text())["recorded"] == total):
         run([BIN / "anchordream-robosuite-record", TASK, out / "seed", "--episodes", total, "--cameras", "agentview",
              "--width", c["size"], "--height", c["size"], "--placement-range", c["placement_range"],
-             "--every", c["every"]], out / "record.log")
-    return json.loads(summary.read_text())
+             "--every", c["every"], *video_option(c)], out / "record.log")
+    return same_encoding(json.loads(summary.read_text()), c, out / "seed")
 
 
 def synthesis_manifest(out: Path, c: dict) -> Path:
@@ -177,8 +193,8 @@ def replay_truth(out: Path, c: dict) -> dict:
     truth = out / "truth"
     if not (truth / "index.json").is_file():
         run([BIN / "anchordream-robosuite-replay", TASK, out / "seed", out / "synthesis", truth, "--cameras",
-             "agentview", "--width", c["size"], "--height", c["size"]], out / "truth.log")
-    return json.loads((truth / "index.json").read_text())
+             "agentview", "--width", c["size"], "--height", c["size"], *video_option(c)], out / "truth.log")
+    return same_encoding(json.loads((truth / "index.json").read_text()), c, truth)
 
 
 def synthesize(out: Path, c: dict) -> Path:
@@ -239,7 +255,7 @@ def with_generated_robot(truth, generated, labels, robot: int, keep: int):
     return np.where(mask, generated, truth)
 
 
-def hybrid_dataset(out: Path, seeds: Path, target: Path) -> Path:
+def hybrid_dataset(out: Path, c: dict, seeds: Path, target: Path) -> Path:
     """The seed episodes, then each truth replay with its robot from the synthetic episode of
     the same trajectory (:func:`with_generated_robot`), its state and action the replay's."""
     if (target / "meta" / "info.json").is_file():
@@ -288,7 +304,8 @@ def hybrid_dataset(out: Path, seeds: Path, target: Path) -> Path:
     for folder in (part, tmp):
         shutil.rmtree(folder, ignore_errors=True)
     log(f"writing {target.name}: {seeds.name} + the truth replays with the generated robot")
-    get_manager().create("dataset_writer", "lerobot").write(part, episodes(), index["fps"], robot_type="panda")
+    get_manager().create("dataset_writer", "lerobot", **writer_params(c)).write(part, episodes(), index["fps"],
+                                                                             robot_type="panda")
     written = [v[camera] for v in reader.read_videos(part, list(range(len(truth))), [camera])]
     atomic_json(out / "hybrid_vs_truth.json", against_truth(out, truth, written, "hybrid"))
     sheet_of_rows(out / "rows_frames.png", truth[0], written[0],
@@ -331,7 +348,7 @@ def datasets(out: Path, c: dict, rows: list[str]) -> dict[str, Path]:
     if {"synthetic", "hybrid"} & set(rows):
         made["synthetic"] = synthesize(out, c)
     if "hybrid" in rows:
-        made["hybrid"] = hybrid_dataset(out, made["seeds"], folder / "hybrid")
+        made["hybrid"] = hybrid_dataset(out, c, made["seeds"], folder / "hybrid")
     if "more_seeds" in rows:
         made["more_seeds"] = seed_dataset(out, c, folder / "more_seeds", None)
     check_one_space(made)
@@ -594,17 +611,14 @@ def main(argv=None) -> int:
     parser.add_argument("--model", type=Path, default=None, help="the video model (default: the Lift demo's)")
     parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=ROWS)
     parser.add_argument("--video-encoding", choices=list(ENCODINGS), default="lerobot",
-                        help="how the rows' datasets encode their videos (not the truth replay's: rows seeds, "
-                             "synthetic and more_seeds); keep one run's --out to one encoding")
+                        help="how every video the run writes is encoded (the recording, the truth replay, the rows' "
+                             "datasets); keep one run's --out to one encoding")
     parser.add_argument("--train-seeds", type=int, nargs="+", default=[0],
                         help="train every row once per seed (lerobot-train --seed); a row's success pools them")
     parser.add_argument("--train-only", action="store_true", help="stop after training (rollouts another time)")
     parser.add_argument("--reduced", action="store_true", help="the test suite's plumbing check (numbers mean nothing)")
     args = parser.parse_args(argv)
     c = config(args)
-    if c["video"] and set(TRUTH_ROWS) & set(args.rows):
-        parser.error("--video-encoding re-encodes the rows this script writes; the truth replay keeps LeRobot's "
-                     "default encoding: leave truth and hybrid out of --rows, or --video-encoding lerobot")
     out = args.out.resolve()
     kept = out / "encoding.json"   # one --out, one encoding: another would mix datasets and policies
     if kept.is_file() and json.loads(kept.read_text()) != c["video"]:

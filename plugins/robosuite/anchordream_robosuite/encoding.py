@@ -30,6 +30,12 @@ def video_encoding(text: str) -> dict:
     return encoding
 
 
+def option(video: dict) -> str:
+    """The ``--video`` text of an encoding: ``{"codec": "h264", "pix_fmt": "yuv444p", "crf": 10}`` -> ``"h264:yuv444p:10"``."""
+    parts = [video["codec"], video.get("pix_fmt", "yuv420p")] + ([str(video["crf"])] if "crf" in video else [])
+    return ":".join(parts)
+
+
 def lerobot_writer(overwrite: bool, video: dict | None):
     """The lerobot dataset writer with ``video`` (None: LeRobot's default encoding)."""
     from anchordream.plugins import get_manager

@@ -203,7 +203,7 @@ def record(task: str, out: str | Path, *, episodes: int = 10, seed: int = 0, cam
     env.close()
     successes = sum(a["success"] for a in attempts)
     summary = {"task": task, "attempts": attempts, "recorded": len(kept), "placement_range": placement_range,
-               "fps": CONTROL_FREQ // every,
+               "fps": CONTROL_FREQ // every, "video": video if lerobot else None,
                "success_rate": successes / len(attempts), "outputs": written}
     (out / "record.json").write_text(json.dumps(summary, indent=2))
     return summary

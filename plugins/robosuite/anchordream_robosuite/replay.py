@@ -192,7 +192,7 @@ def replay(task: str, seed_file: str | Path, trajectories: Sequence[Trajectory],
             index = {"task": task, "seed_file": str(seed_file), "fps": fps,
                      "cameras": {c: {"width": width, "height": height} for c in cameras},
                      "labels": {"nothing": 0, "robot": 1, **{k: 2 + i for i, k in enumerate(objects)}},
-                     "objects": objects, "episodes": entries}
+                     "objects": objects, "video": video, "episodes": entries}
             atomic.write_json(stage / INDEX, index)
     finally:
         evaluator.close()

@@ -106,20 +106,22 @@ def test_wilson_intervals_match_scipys():
         np.testing.assert_allclose(wilson(k, n), (ci.low, ci.high), atol=1e-4)
 
 
-def test_a_video_encoding_is_refused_for_the_truth_row_and_for_a_folder_written_otherwise(tmp_path, capsys):
+def test_a_folder_written_in_another_video_encoding_is_refused(tmp_path, capsys):
     sys.path.insert(0, str(SCRIPT.parent))
-    from policy import main
+    from policy import ENCODINGS, main, same_encoding, video_option
 
-    with pytest.raises(SystemExit) as refused:
-        main(["--reduced", "--out", str(tmp_path / "run"), "--video-encoding", "h264-444"])
-    assert refused.value.code == 2 and "truth replay keeps LeRobot's default encoding" in capsys.readouterr().err
-    assert not (tmp_path / "run").exists()
     (tmp_path / "run").mkdir()
     (tmp_path / "run" / "encoding.json").write_text("null")   # a run at LeRobot's default
     with pytest.raises(SystemExit) as refused:
         main(["--reduced", "--out", str(tmp_path / "run"), "--video-encoding", "h264-444", "--rows", "seeds"])
     assert refused.value.code == 2 and "give another --out" in capsys.readouterr().err
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["encoding.json"]
+    # the recorder and the replay are asked for the run's encoding, and what they wrote is checked
+    c = {"video": ENCODINGS["h264-444"]}
+    assert video_option(c) == ["--video", "h264:yuv444p:10"] and video_option({"video": None}) == []
+    assert same_encoding({"video": c["video"]}, c, tmp_path) == {"video": c["video"]}
+    with pytest.raises(SystemExit, match="written with video encoding None, this run asks for"):
+        same_encoding({"recorded": 10}, c, tmp_path)   # a recording from before --video: LeRobot's default
 
 
 def test_a_killed_training_sitting_counts_the_time_up_to_the_checkpoint_it_kept(tmp_path):

@@ -138,7 +138,7 @@ def test_the_cli_writes_a_dataset_the_lerobot_reader_reads(truth, run):
             f"labels.{CAMERA}": (n, 64, 64), "position.object0": (n, 3), "success": (n,)}
 
 
-@pytest.mark.parametrize("case", ["unknown task", "missing seed folder", "seed not in the file"])
+@pytest.mark.parametrize("case", ["unknown task", "missing seed folder", "seed not in the file", "unencodable video"])
 def test_bad_input_is_a_one_line_error_and_writes_nothing(lift, run, tmp_path, capsys, case):
     from anchordream.trajectory import Trajectory
     from anchordream_robosuite.replay import main
@@ -154,10 +154,12 @@ def test_bad_input_is_a_one_line_error_and_writes_nothing(lift, run, tmp_path, c
         Trajectory(np.zeros((3, 7)), np.full(3, 0.08), 20, "panda", id="stray",
                    provenance={"seed_id": "demo_9"}).save(source / "trajectories" / "stray.safetensors")
     dest = tmp_path / "out" / "truth"
-    assert main([task, str(seeds), str(source), str(dest), "--width", "64", "--height", "64"]) == 2
+    video = ["--video", "libsvtav1:yuv444p"] if case == "unencodable video" else []
+    assert main([task, str(seeds), str(source), str(dest), "--width", "64", "--height", "64", *video]) == 2
     err = capsys.readouterr().err.strip()
     expected = {"unknown task": "unknown robosuite task 'Door'", "missing seed folder": "seed folder",
-                "seed not in the file": "seed 'demo_9', which is not in the seed file"}[case]
+                "seed not in the file": "seed 'demo_9', which is not in the seed file",
+                "unencodable video": "SVT-AV1 encodes yuv420p"}[case]
     assert err.startswith("error: ") and expected in err and "\n" not in err
     assert not dest.exists() and not (dest.parent.exists() and any(dest.parent.iterdir()))
 
@@ -177,3 +179,18 @@ def test_an_interrupted_replay_leaves_no_output(lift, tmp_path):
     with pytest.raises(KeyboardInterrupt):
         replay("Lift", out / "Lift.hdf5", [short, short], {}, dest, width=64, height=64, log=interrupt)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_replay_writes_its_truth_videos_in_the_encoding_asked_for(lift, tmp_path):
+    from anchordream.plugins import get_manager
+    from anchordream_robosuite.replay import replay
+
+    out, _ = lift
+    seed = get_manager().create("dataset_reader", "robomimic").read(out / "Lift.hdf5")[0]
+    short = seed.replace(joints=seed.joints[:8], gripper=seed.gripper[:8])
+    video = {"codec": "h264", "pix_fmt": "yuv444p", "crf": 10}
+    index = replay("Lift", out / "Lift.hdf5", [short], {}, tmp_path / "truth", width=32, height=32, video=video,
+                   log=lambda *_: None)
+    info = json.loads((tmp_path / "truth" / "lerobot" / "meta" / "info.json").read_text())
+    feature = info["features"][f"observation.images.{CAMERA}"]["info"]
+    assert index["video"] == video and (feature["video.codec"], feature["video.pix_fmt"]) == ("h264", "yuv444p")
