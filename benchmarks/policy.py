@@ -1,7 +1,7 @@
 """Does synthetic data help a policy? Seeds against seeds plus synthetic, trained with LeRobot, rolled out in robosuite.
 
     .venv/bin/python benchmarks/policy.py [--out policy-run] [--seeds 10] [--per-seed 10]
-        [--more-seeds 100] [--steps 4000] [--batch 8] [--episodes 50] [--rows seeds truth synthetic more_seeds]
+        [--more-seeds 100] [--steps 4000] [--batch 8] [--episodes 50] [--rows seeds truth synthetic hybrid more_seeds]
         [--train-seeds 0 1 2] [--reduced]
 
 On robosuite Lift (the cube within +-10 cm, agentview at 96x96, 5 fps: what the Lift video
