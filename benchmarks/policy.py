@@ -547,11 +547,15 @@ def goals(table: dict) -> list[tuple[str, bool | None, str]]:
 
 def quality_line(q: dict, name: str = "synthetic") -> str:
     syn, t = q[name], q["truth"]
+
+    def cm(m: str, r: dict) -> str:   # a median over frames that mostly show no cube is "lost"
+        return "lost" if math.isinf(r[f"{m}_cm"]) else f"{r[f'{m}_cm']:.1f}"
+
     return (f"The {name} row's {q['episodes']} episodes against the truth replays of the same trajectories "
-            f"(`{name}_vs_truth.json`): median cube error {syn['first_cm']:.1f} / {syn['grasp_cm']:.1f} / "
-            f"{syn['end_cm']:.1f} cm at the first frame / grasp / end, the cube found in {syn['found']:.0%} of "
+            f"(`{name}_vs_truth.json`): median cube error {cm('first', syn)} / {cm('grasp', syn)} / "
+            f"{cm('end', syn)} cm at the first frame / grasp / end, the cube found in {syn['found']:.0%} of "
             f"frames, frame PSNR {q['frame_psnr']:.1f} dB; the truth videos through the same detector "
-            f"{t['first_cm']:.1f} / {t['grasp_cm']:.1f} / {t['end_cm']:.1f} cm.")
+            f"{cm('first', t)} / {cm('grasp', t)} / {cm('end', t)} cm.")
 
 
 def report(out: Path, c: dict, rows: dict, timings: dict, quality: dict[str, dict]) -> str:
