@@ -65,6 +65,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from validity import BIN, MAX_TEXT, camera, log, run, table_height, write_manifest  # noqa: E402
 
+from anchordream import atomic  # noqa: E402
+
 TASK = "Lift"
 ROWS = ("seeds", "truth", "synthetic", "hybrid", "more_seeds")
 #: rows whose datasets hold the truth replay's videos
@@ -307,7 +309,7 @@ def hybrid_dataset(out: Path, c: dict, seeds: Path, target: Path) -> Path:
     get_manager().create("dataset_writer", "lerobot", **writer_params(c)).write(part, episodes(), index["fps"],
                                                                              robot_type="panda")
     written = [v[camera] for v in reader.read_videos(part, list(range(len(truth))), [camera])]
-    atomic_json(out / "hybrid_vs_truth.json", against_truth(out, truth, written, "hybrid"))
+    atomic.write_json(out / "hybrid_vs_truth.json", against_truth(out, truth, written, "hybrid"))
     sheet_of_rows(out / "rows_frames.png", truth[0], written[0],
                   reader.read_videos(synthesis, [generated[truth[0]["id"]]], [camera])[0][camera])
     with contextlib.redirect_stderr(io.StringIO()):   # its progress bars
@@ -316,12 +318,6 @@ def hybrid_dataset(out: Path, c: dict, seeds: Path, target: Path) -> Path:
     tmp.rename(target)
     shutil.rmtree(part)
     return target
-
-
-def atomic_json(path: Path, value) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(value, indent=1))
-    tmp.replace(path)
 
 
 def sheet_of_rows(path: Path, truth: dict, hybrid, synthetic) -> None:
@@ -397,7 +393,7 @@ def synthetic_against_truth(out: Path) -> dict:
     reader = get_manager().create("dataset_reader", "lerobot", cameras={"agentview": "observation.images.agentview"})
     videos = reader.read_videos(dataset, [e["episode_index"] for e in entries])
     summary = against_truth(out, [truth[e["id"]] for e in entries], [v["agentview"] for v in videos], "synthetic")
-    done.write_text(json.dumps(summary, indent=1))
+    atomic.write_json(done, summary)
     return summary
 
 
