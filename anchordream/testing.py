@@ -41,7 +41,7 @@ from .generation import GenerationSettings, plan_windows
 from .trajectory import Trajectory
 
 __all__ = ["BackboneContract", "DatasetReaderContract", "DatasetWriterContract", "OperatorContract",
-           "RendererContract", "assert_trajectories_equal", "raises_one_line", "sweep"]
+           "RendererContract", "assert_same_clip", "assert_trajectories_equal", "raises_one_line", "sweep"]
 
 
 @contextmanager
@@ -63,6 +63,22 @@ def assert_trajectories_equal(a: Trajectory, b: Trajectory) -> None:
     assert (a.ee_path is None) == (b.ee_path is None), f"{a.id!r}: only one has a planned path"
     if a.ee_path is not None:
         np.testing.assert_array_equal(a.ee_path, b.ee_path, err_msg=f"{a.id!r}: ee_path differs")
+
+
+#: how far apart (mean absolute difference, grey levels 0-255) two runs' generated clips of one
+#: trajectory may be: the same seed and inputs, but a BLAS whose rounding follows memory alignment
+#: (MKL on some CPUs) moves a few pixels by a level, and the mp4's bytes with them (CI, 2026-12-24)
+RERUN_LEVELS = 1.0
+
+
+def assert_same_clip(a: np.ndarray, b: np.ndarray, what: str = "clip") -> None:
+    """``a`` and ``b`` (T, H, W, C; uint8, or floats in 0-1) are one clip generated twice: the same
+    shape, and within :data:`RERUN_LEVELS` of each other."""
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape, f"{what}: shapes {a.shape} and {b.shape}"
+    levels = [np.asarray(x, dtype=np.float64) * (1 if x.dtype == np.uint8 else 255) for x in (a, b)]
+    apart = float(np.abs(levels[0] - levels[1]).mean())
+    assert apart <= RERUN_LEVELS, f"{what}: {apart:.2f} grey levels apart (at most {RERUN_LEVELS})"
 
 
 def sweep(embodiment, frames: int) -> Trajectory:

@@ -5,7 +5,6 @@ a stream stopped half way resumes with only what is missing, and an executor tha
 
 from __future__ import annotations
 
-import hashlib
 import json
 import multiprocessing
 import time
@@ -20,6 +19,7 @@ from anchordream.errors import AnchorDreamError
 from anchordream.executors import ProcessExecutor
 from anchordream.pipeline import Pipeline
 from anchordream.plugins import get_manager
+from anchordream.testing import assert_same_clip
 
 STREAMED = ("render", "generate", "write")
 
@@ -120,8 +120,11 @@ def manifest(root: Path, name: str, executor: str = "serial", writer: str = "ler
 
 
 def dataset(out: Path) -> list[dict]:
-    """Per episode, in the dataset's order: its trajectory id, arrays, and its video's hash."""
+    """Per episode, in the dataset's order: its trajectory id, arrays, its camera frames and the
+    frames of the generated video of that trajectory."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from anchordream.video import read_video
 
     ds = LeRobotDataset("local/dataset", root=out / "dataset")
     table = ds.hf_dataset.with_format("numpy")[:]
@@ -133,17 +136,24 @@ def dataset(out: Path) -> list[dict]:
         episodes.append({"id": traj_id, "state": table["observation.state"][rows], "action": table["action"][rows],
                          "camera": np.stack([np.asarray(ds[int(i)]["observation.images.front"])
                                              for i in np.flatnonzero(rows)]),
-                         "video": hashlib.sha256((out / "generated" / f"{traj_id}.mp4").read_bytes()).hexdigest()})
+                         "video": read_video(out / "generated" / f"{traj_id}.mp4")[0]})
     return episodes
 
 
 def assert_same_dataset(out: Path, reference: Path) -> None:
+    """``out`` holds ``reference``'s episodes in its order: the same trajectories, their state and
+    action exactly, each episode as long as its trajectory, and its video (and the dataset's camera)
+    what the reference generated for it. The tiny random model paints much the same noise for
+    either trajectory, so the order is told by the state, the action and the length."""
     ours, theirs = dataset(out), dataset(reference)
     assert [e["id"] for e in ours] == [e["id"] for e in theirs]
+    assert len({len(e["state"]) for e in theirs}) == len(theirs)   # the lengths tell the episodes apart
     for a, b in zip(ours, theirs, strict=True):
-        assert a["video"] == b["video"], a["id"]
-        for name in ("state", "action", "camera"):
+        for name in ("state", "action"):
             assert np.array_equal(a[name], b[name]), (a["id"], name)
+        for name in ("video", "camera"):
+            assert len(a[name]) == len(a["state"]), (a["id"], name)
+            assert_same_clip(a[name], b[name], f"{a['id']} {name}")
     assert sorted(json.loads((out / "generated/index.json").read_text())) == sorted(e["id"] for e in theirs)
 
 

@@ -1,10 +1,10 @@
 """`synthesize` on the tiny task (tiny random Cosmos model, CPU) with the ray executor: the same
-episodes as the process executor, bit for bit; an actor killed in the middle of the generate
-stage, and a driver killed and run again, end with exactly the expected episodes."""
+episodes as the process executor (state and action bit for bit, videos within a BLAS's
+rounding); an actor killed in the middle of the generate stage, and a driver killed and run
+again, end with exactly the expected episodes."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -20,6 +20,7 @@ import pytest
 
 from anchordream import atomic
 from anchordream.pipeline import Pipeline
+from anchordream.testing import assert_same_clip
 from anchordream.video import read_video
 
 from .conftest import tiny_task
@@ -43,7 +44,7 @@ def by_process(root) -> Path:
 
 
 def episodes(out: Path) -> dict[str, dict[str, object]]:
-    """Per trajectory id: its generated video's bytes' hash and frames, and its dataset arrays."""
+    """Per trajectory id: its generated video's frames, and its dataset arrays."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     dataset = LeRobotDataset("local/dataset", root=out / "dataset")
@@ -54,7 +55,7 @@ def episodes(out: Path) -> dict[str, dict[str, object]]:
     for episode, traj_id in enumerate(ids):
         rows = table["episode_index"] == episode
         video = out / "generated" / f"{traj_id}.mp4"
-        found[traj_id] = {"sha256": hashlib.sha256(video.read_bytes()).hexdigest(), "frames": read_video(video)[0],
+        found[traj_id] = {"frames": read_video(video)[0],
                           "action": table["action"][rows], "state": table["observation.state"][rows],
                           "camera": np.stack([np.asarray(dataset[int(i)]["observation.images.front"])
                                               for i in np.flatnonzero(rows)])}
@@ -65,9 +66,10 @@ def assert_same_episodes(out: Path, reference: Path) -> None:
     ours, theirs = episodes(out), episodes(reference)
     assert list(ours) == list(theirs) and len(ours) >= 2
     for traj_id, episode in theirs.items():
-        assert ours[traj_id]["sha256"] == episode["sha256"], traj_id            # the same mp4, byte for byte
-        for name in ("frames", "action", "state", "camera"):
+        for name in ("action", "state"):
             assert np.array_equal(ours[traj_id][name], episode[name]), (traj_id, name)
+        for name in ("frames", "camera"):   # generated again elsewhere: within a BLAS's rounding
+            assert_same_clip(ours[traj_id][name], episode[name], f"{traj_id} {name}")
     index = json.loads((out / "generated/index.json").read_text())
     assert sorted(index) == sorted(theirs)                                       # recorded once each
     assert sorted(p.stem for p in (out / "generated").glob("*.mp4")) == sorted(theirs)
