@@ -1,7 +1,7 @@
 """Does synthetic data help a policy? Seeds against seeds plus synthetic, trained with LeRobot, rolled out in robosuite.
 
     .venv/bin/python benchmarks/policy.py [--out policy-run] [--seeds 10] [--per-seed 10]
-        [--more-seeds 100] [--steps 4000] [--batch 8] [--episodes 50] [--rows seeds truth synthetic hybrid more_seeds]
+        [--more-seeds 100] [--steps 4000] [--batch 8] [--episodes 50] [--rows seeds truth synthetic hybrid true_cube more_seeds]
         [--train-seeds 0 1 2] [--reduced]
 
 On robosuite Lift (the cube within +-10 cm, agentview at 96x96, 5 fps: what the Lift video
@@ -28,8 +28,11 @@ finished row's rollouts kept):
    ``synthetic`` (the synthesize stage's dataset), ``hybrid`` (the seeds + the truth episodes
    with the robot's pixels, robosuite's segmentation grown by a pixel, taken from the synthetic
    episode of the same trajectory: the true cube and scene, the generated robot; between truth
-   and synthetic it tells the generated robot's cost from the misplaced cube's), ``more_seeds``
-   (every recorded demo, as ``seeds``);
+   and synthetic it tells the generated robot's cost from the rest of the painted scene's),
+   ``true_cube`` (its reverse: the seeds + each synthetic episode with the cube's pixels,
+   grown by a pixel, taken from the truth replay: the generated robot and scene, the true
+   cube; against ``hybrid`` it tells the painted scene's cost, against ``synthetic`` the
+   painted cube's), ``more_seeds`` (every recorded demo, as ``seeds``);
 6. **train**: ``lerobot-train --policy.type=act`` with the same steps, hyperparameters and
    seeds for every row (:data:`POLICY`), once per ``--train-seeds`` seed (one training of a
    row is one draw: its success moved by 15 points or more between draws), checkpoints resumable;
@@ -68,9 +71,11 @@ from validity import BIN, MAX_TEXT, camera, log, run, table_height, write_manife
 from anchordream import atomic  # noqa: E402
 
 TASK = "Lift"
-ROWS = ("seeds", "truth", "synthetic", "hybrid", "more_seeds")
+ROWS = ("seeds", "truth", "synthetic", "hybrid", "true_cube", "more_seeds")
 #: rows whose datasets hold the truth replay's videos
-TRUTH_ROWS = ("truth", "hybrid")
+TRUTH_ROWS = ("truth", "hybrid", "true_cube")
+#: rows made of a truth replay and the synthetic episode of the same trajectory, pixel by pixel
+COMPOSED_ROWS = ("hybrid", "true_cube")
 #: episode seeds of the held-out initial states (the recordings use 0, 1, ...; the Lift demo 1000 on)
 EVAL_SEED = 100_000
 #: the policy every row trains: ACT (Zhao et al. 2023) with a ResNet-18 trained from scratch (no
@@ -96,6 +101,7 @@ def labels(c: dict) -> dict[str, str]:
             "truth": f"{n} seeds + {extra} expanded, simulator truth video (MimicGen's oracle)",
             "synthetic": f"{n} seeds + {extra} expanded, AnchorDream video",
             "hybrid": f"{n} seeds + {extra} expanded, truth video with the AnchorDream video's robot",
+            "true_cube": f"{n} seeds + {extra} expanded, AnchorDream video with the truth's cube",
             "more_seeds": f"{n + c['more_seeds']} recorded seeds (more real demos)"}
 
 
@@ -257,9 +263,23 @@ def with_generated_robot(truth, generated, labels, robot: int, keep: int):
     return np.where(mask, generated, truth)
 
 
-def hybrid_dataset(out: Path, c: dict, seeds: Path, target: Path) -> Path:
-    """The seed episodes, then each truth replay with its robot from the synthetic episode of
-    the same trajectory (:func:`with_generated_robot`), its state and action the replay's."""
+def with_true_cube(truth, generated, labels, cube: int):
+    """``generated`` frames (T, H, W, 3) with the pixels of label ``cube`` in ``labels`` (T, H, W),
+    grown by one pixel, taken from ``truth``: the reverse of :func:`with_generated_robot`."""
+    import numpy as np
+    from scipy import ndimage
+
+    if truth.shape != generated.shape or truth.shape[:3] != labels.shape:
+        raise ValueError(f"truth {truth.shape}, generated {generated.shape} and labels {labels.shape} disagree")
+    grown = ndimage.binary_dilation(labels == cube, structure=np.ones((1, 3, 3), bool))
+    return np.where(grown[..., None], truth, generated)
+
+
+def composed_dataset(out: Path, c: dict, seeds: Path, target: Path) -> Path:
+    """The seed episodes, then each truth replay's trajectory as row ``target.name`` composes its
+    frames from the replay and the synthetic episode of the same trajectory (``hybrid``: the
+    replay with the synthetic robot, :func:`with_generated_robot`; ``true_cube``: the synthetic
+    episode with the replay's cube, :func:`with_true_cube`), its state and action the replay's."""
     if (target / "meta" / "info.json").is_file():
         return target
     import numpy as np
@@ -279,8 +299,8 @@ def hybrid_dataset(out: Path, c: dict, seeds: Path, target: Path) -> Path:
     truth = read_truth(out / "truth", camera)
     missing = [t["id"] for t in truth if t["id"] not in generated]
     if missing:
-        raise SystemExit(f"the synthetic row has no episode of truth trajectories {missing[:3]}: the hybrid row "
-                         f"needs both of the same expansion")
+        raise SystemExit(f"the synthetic row has no episode of truth trajectories {missing[:3]}: the {target.name} "
+                         f"row needs both of the same expansion")
     quiet_lerobot()
     reader = get_manager().create("dataset_reader", "lerobot", cameras={camera: f"observation.images.{camera}"})
     table = LeRobotDataset("local/truth", root=out / "truth" / "lerobot", video_backend="pyav").hf_dataset.with_format("numpy")
@@ -296,22 +316,27 @@ def hybrid_dataset(out: Path, c: dict, seeds: Path, target: Path) -> Path:
                 raise SystemExit(f"trajectory {t['id']}: {len(frames)} generated frames against "
                                  f"{len(t['frames'])} in its truth replay")
             rows = episode == t["episode_index"]
-            yield {"videos": {camera: with_generated_robot(t["frames"], frames, t["labels"], index["labels"]["robot"],
-                                                           t["cube_label"])},
+            if target.name == "hybrid":
+                composed = with_generated_robot(t["frames"], frames, t["labels"], index["labels"]["robot"],
+                                                t["cube_label"])
+            else:
+                composed = with_true_cube(t["frames"], frames, t["labels"], t["cube_label"])
+            yield {"videos": {camera: composed},
                    "state": state[rows], "action": action[rows], "task": text,
                    "state_names": names, "action_names": names,
                    "provenance": {"trajectory": t["id"], "seed_id": t["seed_id"]}}
 
-    part, tmp = target.with_name("hybrid-replays"), target.with_name(target.name + ".tmp")
+    part, tmp = target.with_name(f"{target.name}-replays"), target.with_name(target.name + ".tmp")
     for folder in (part, tmp):
         shutil.rmtree(folder, ignore_errors=True)
-    log(f"writing {target.name}: {seeds.name} + the truth replays with the generated robot")
+    log(f"writing {target.name}: {seeds.name} + the truth replays composed with the synthetic episodes")
     get_manager().create("dataset_writer", "lerobot", **writer_params(c)).write(part, episodes(), index["fps"],
                                                                              robot_type="panda")
     written = [v[camera] for v in reader.read_videos(part, list(range(len(truth))), [camera])]
-    atomic.write_json(out / "hybrid_vs_truth.json", against_truth(out, truth, written, "hybrid"))
-    sheet_of_rows(out / "rows_frames.png", truth[0], written[0],
-                  reader.read_videos(synthesis, [generated[truth[0]["id"]]], [camera])[0][camera])
+    atomic.write_json(out / f"{target.name}_vs_truth.json", against_truth(out, truth, written, target.name))
+    if target.name == "hybrid":
+        sheet_of_rows(out / "rows_frames.png", truth[0], written[0],
+                      reader.read_videos(synthesis, [generated[truth[0]["id"]]], [camera])[0][camera])
     with contextlib.redirect_stderr(io.StringIO()):   # its progress bars
         aggregate_datasets([f"local/{seeds.name}", f"local/{part.name}"], f"local/{target.name}",
                            roots=[seeds, part], aggr_root=tmp)
@@ -341,10 +366,11 @@ def datasets(out: Path, c: dict, rows: list[str]) -> dict[str, Path]:
         made["seeds"] = seed_dataset(out, c, folder / "seeds", list(range(c["seeds"])))
     if "truth" in rows:
         made["truth"] = truth_dataset(out, made["seeds"], folder / "truth")
-    if {"synthetic", "hybrid"} & set(rows):
+    if {"synthetic", *COMPOSED_ROWS} & set(rows):
         made["synthetic"] = synthesize(out, c)
-    if "hybrid" in rows:
-        made["hybrid"] = hybrid_dataset(out, c, made["seeds"], folder / "hybrid")
+    for row in COMPOSED_ROWS:
+        if row in rows:
+            made[row] = composed_dataset(out, c, made["seeds"], folder / row)
     if "more_seeds" in rows:
         made["more_seeds"] = seed_dataset(out, c, folder / "more_seeds", None)
     check_one_space(made)
@@ -636,7 +662,7 @@ def main(argv=None) -> int:
 
     rows = list(args.rows)
     timed("record", record_seeds, out, c)
-    if {"truth", "synthetic", "hybrid"} & set(rows):
+    if {"truth", "synthetic", *COMPOSED_ROWS} & set(rows):
         expansion = timed("expand", expand, out, c)
         log(f"expansion: {expansion.get('accepted', expansion)} accepted")
     if set(TRUTH_ROWS) & set(rows):
@@ -648,8 +674,9 @@ def main(argv=None) -> int:
     quality = {}
     if "synthetic" in rows and (out / "truth" / "index.json").is_file():
         quality["synthetic"] = synthetic_against_truth(out)
-    if "hybrid" in rows:
-        quality["hybrid"] = json.loads((out / "hybrid_vs_truth.json").read_text())
+    for row in COMPOSED_ROWS:
+        if row in rows:
+            quality[row] = json.loads((out / f"{row}_vs_truth.json").read_text())
     for name, q in quality.items():
         log(quality_line(q, name))
     seeds = c["train_seeds"]
@@ -668,7 +695,8 @@ def main(argv=None) -> int:
     sheets(out, c, table)
     (out / "results.json").write_text(json.dumps({"config": c, "policy": POLICY, "rows": table,
                                                   "synthetic_vs_truth": quality.get("synthetic"),
-                                                  "hybrid_vs_truth": quality.get("hybrid"), "goals": goals(table)},
+                                                  "hybrid_vs_truth": quality.get("hybrid"),
+                                                  "true_cube_vs_truth": quality.get("true_cube"), "goals": goals(table)},
                                                  indent=1))
     text = report(out, c, table, timings, quality)
     (out / "report.md").write_text(text)

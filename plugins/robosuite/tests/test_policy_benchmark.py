@@ -25,7 +25,7 @@ pytest.importorskip("lerobot", reason="LeRobot is not installed")
 pytestmark = pytest.mark.xdist_group("policy")
 
 SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "policy.py"
-ROWS = ("seeds", "truth", "synthetic", "hybrid", "more_seeds")
+ROWS = ("seeds", "truth", "synthetic", "hybrid", "true_cube", "more_seeds")
 
 
 def _run(out: Path) -> subprocess.CompletedProcess:
@@ -51,7 +51,7 @@ def test_the_reduced_policy_benchmark_trains_and_rolls_out_every_row_in_one_acti
     rows = results["rows"]
     assert list(rows) == list(ROWS)
     assert {r: rows[r]["episodes"] for r in ROWS} == {"seeds": 1, "truth": 2, "synthetic": 2, "hybrid": 2,
-                                                        "more_seeds": 2}
+                                                        "true_cube": 2, "more_seeds": 2}
     for row in ROWS:
         r = rows[row]
         assert r["n"] == 1 and r["success"] in (0, 1) and r["steps"] == 2 and 0 <= r["low"] <= r["high"] <= 1
@@ -70,7 +70,7 @@ def test_the_reduced_policy_benchmark_trains_and_rolls_out_every_row_in_one_acti
         assert ds.meta.features["action"]["names"] == names == ds.meta.features["observation.state"]["names"]
         for e in np.unique(episode):
             s, a = state[episode == e], action[episode == e]
-            tolerance = 0.1 if row in ("truth", "hybrid") and e >= 1 else 1e-5
+            tolerance = 0.1 if row in ("truth", "hybrid", "true_cube") and e >= 1 else 1e-5
             assert np.abs(a[:-1] - s[1:]).max() < tolerance, (row, e)
     sources = json.loads((Path(rows["synthetic"]["dataset"]) / "meta" / "anchordream_episodes.json").read_text())
     assert [s["source"] for s in sources] == ["seed", "synthetic"]
@@ -86,6 +86,11 @@ def test_the_reduced_policy_benchmark_trains_and_rolls_out_every_row_in_one_acti
     hybrid = results["hybrid_vs_truth"]
     assert hybrid["episodes"] == 1 and hybrid["truth"] == quality["truth"] and "The hybrid row's" in report
     assert (out / "rows_frames.png").is_file()
+    # its reverse, the true_cube row, measured alike (the tiny random model's red speckle around
+    # the pasted cube moves the detector's centroid, so its error is checked on real runs only;
+    # the compositing itself by test_the_true_cube_frame_is_the_generated_one_but_for_the_cube...)
+    true_cube = results["true_cube_vs_truth"]
+    assert true_cube["episodes"] == 1 and true_cube["truth"] == quality["truth"] and "The true_cube row's" in report
 
     # a second run keeps every finished stage: nothing trained or rolled out again
     again = _run(out)
@@ -158,6 +163,23 @@ def test_the_hybrid_frame_is_the_truth_but_for_the_robot_grown_by_a_pixel_and_ke
     assert set(np.unique(out)) == {0, 200}
     with pytest.raises(ValueError, match="disagree"):
         with_generated_robot(truth, generated[:, :4], labels, robot=1, keep=2)
+
+
+def test_the_true_cube_frame_is_the_generated_one_but_for_the_cube_grown_by_a_pixel():
+    sys.path.insert(0, str(SCRIPT.parent))
+    from policy import with_true_cube
+
+    truth, generated = np.full((2, 8, 8, 3), 90, np.uint8), np.full((2, 8, 8, 3), 200, np.uint8)
+    labels = np.zeros((2, 8, 8), np.int32)
+    labels[0, 3:5, 3:5] = 2          # the cube in frame 0
+    labels[0, 0, 0] = 1              # the robot: stays generated
+    out = with_true_cube(truth, generated, labels, cube=2)
+    expected = np.zeros((2, 8, 8), bool)
+    expected[0, 2:6, 2:6] = True     # grown by a pixel, in its own frame only
+    np.testing.assert_array_equal(out[..., 0] == 90, expected)
+    assert set(np.unique(out)) == {90, 200}
+    with pytest.raises(ValueError, match="disagree"):
+        with_true_cube(truth, generated, labels[:, :4], cube=2)
 
 
 def test_a_rows_success_pools_its_training_seeds_and_keeps_each_seeds_own():
