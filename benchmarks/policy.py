@@ -74,8 +74,6 @@ TASK = "Lift"
 ROWS = ("seeds", "truth", "synthetic", "hybrid", "true_cube", "more_seeds")
 #: rows whose datasets hold the truth replay's videos
 TRUTH_ROWS = ("truth", "hybrid", "true_cube")
-#: rows made of a truth replay and the synthetic episode of the same trajectory, pixel by pixel
-COMPOSED_ROWS = ("hybrid", "true_cube")
 #: episode seeds of the held-out initial states (the recordings use 0, 1, ...; the Lift demo 1000 on)
 EVAL_SEED = 100_000
 #: the policy every row trains: ACT (Zhao et al. 2023) with a ResNet-18 trained from scratch (no
@@ -249,30 +247,41 @@ def truth_dataset(out: Path, seeds: Path, target: Path) -> Path:
     return target
 
 
-def with_generated_robot(truth, generated, labels, robot: int, keep: int):
-    """``truth`` frames (T, H, W, 3) with the pixels of label ``robot`` in ``labels`` (T, H, W),
-    grown by one pixel (the video codec's halo around the arm), taken from ``generated``; label
-    ``keep`` (the cube) stays the truth's even where the grown robot covers it."""
+def _grown(truth, generated, labels, label: int):
+    """Where ``labels`` (T, H, W) is ``label``, grown by one pixel within each frame (the video
+    codec's halo); ``truth`` and ``generated`` (T, H, W, 3) checked to be frames of that shape."""
     import numpy as np
     from scipy import ndimage
 
     if truth.shape != generated.shape or truth.shape[:3] != labels.shape:
         raise ValueError(f"truth {truth.shape}, generated {generated.shape} and labels {labels.shape} disagree")
-    grown = ndimage.binary_dilation(labels == robot, structure=np.ones((1, 3, 3), bool))
-    mask = (grown & (labels != keep))[..., None]
-    return np.where(mask, generated, truth)
+    return ndimage.binary_dilation(labels == label, structure=np.ones((1, 3, 3), bool))
+
+
+def with_generated_robot(truth, generated, labels, robot: int, keep: int):
+    """``truth`` frames with the pixels of label ``robot``, grown by one pixel, taken from
+    ``generated``; label ``keep`` (the cube) stays the truth's even where the grown robot covers it."""
+    import numpy as np
+
+    mask = _grown(truth, generated, labels, robot) & (labels != keep)
+    return np.where(mask[..., None], generated, truth)
 
 
 def with_true_cube(truth, generated, labels, cube: int):
-    """``generated`` frames (T, H, W, 3) with the pixels of label ``cube`` in ``labels`` (T, H, W),
-    grown by one pixel, taken from ``truth``: the reverse of :func:`with_generated_robot`."""
+    """``generated`` frames with the pixels of label ``cube``, grown by one pixel, taken from
+    ``truth``: the reverse of :func:`with_generated_robot`."""
     import numpy as np
-    from scipy import ndimage
 
-    if truth.shape != generated.shape or truth.shape[:3] != labels.shape:
-        raise ValueError(f"truth {truth.shape}, generated {generated.shape} and labels {labels.shape} disagree")
-    grown = ndimage.binary_dilation(labels == cube, structure=np.ones((1, 3, 3), bool))
-    return np.where(grown[..., None], truth, generated)
+    return np.where(_grown(truth, generated, labels, cube)[..., None], truth, generated)
+
+
+#: how each composed row makes a frame from the truth replay ``t`` (:func:`read_truth`'s), the
+#: synthetic episode's frames of the same trajectory, and the replay's robot label
+COMPOSE = {"hybrid": lambda t, frames, robot: with_generated_robot(t["frames"], frames, t["labels"], robot,
+                                                                   t["cube_label"]),
+           "true_cube": lambda t, frames, robot: with_true_cube(t["frames"], frames, t["labels"], t["cube_label"])}
+#: rows made of a truth replay and the synthetic episode of the same trajectory, pixel by pixel
+COMPOSED_ROWS = tuple(COMPOSE)
 
 
 def composed_dataset(out: Path, c: dict, seeds: Path, target: Path) -> Path:
@@ -316,12 +325,7 @@ def composed_dataset(out: Path, c: dict, seeds: Path, target: Path) -> Path:
                 raise SystemExit(f"trajectory {t['id']}: {len(frames)} generated frames against "
                                  f"{len(t['frames'])} in its truth replay")
             rows = episode == t["episode_index"]
-            if target.name == "hybrid":
-                composed = with_generated_robot(t["frames"], frames, t["labels"], index["labels"]["robot"],
-                                                t["cube_label"])
-            else:
-                composed = with_true_cube(t["frames"], frames, t["labels"], t["cube_label"])
-            yield {"videos": {camera: composed},
+            yield {"videos": {camera: COMPOSE[target.name](t, frames, index["labels"]["robot"])},
                    "state": state[rows], "action": action[rows], "task": text,
                    "state_names": names, "action_names": names,
                    "provenance": {"trajectory": t["id"], "seed_id": t["seed_id"]}}
