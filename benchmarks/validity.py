@@ -30,7 +30,9 @@ interrupted run goes on where it stopped (a training from its last checkpoint):
    frame (before any contact: only the render's future and the trajectory tokens can place
    the cube there), at the grasp and at the end; PSNR inside the render's robot mask and over
    the frame. Floors: the seed's own video (the cube where the seed had it), the truth's
-   first frame held still, the mean training frame. What each input adds: every ablation and
+   first frame held still, the mean training frame; for scale, the truth blurred to the full
+   model's token size (what a model that paints each token's mean colour right scores; not a
+   ceiling, since a token can carry finer detail). What each input adds: every ablation and
    the shuffled render against the full model, paired over the same trajectories (the median
    difference with a bootstrap 95% interval).
 
@@ -66,12 +68,13 @@ INIT_FLAGS = {"full": [], "no_render": ["--no-render"], "no_trajectory": ["--no-
 SWAPS = {"render": "shuffled", "tokens": "shuffled_trajectory"}
 #: the rows measured, in the table's order: models, the shuffled render, then the floors
 TABLE = ("full", "no_render", "no_trajectory", "shuffled", "shuffled_trajectory", "seed_video", "still_first_frame",
-         "mean_frame", "truth")
+         "mean_frame", "token_scale", "truth")
 LABELS = {"full": "full model (render + trajectory + text)", "no_render": "trained without the render",
           "no_trajectory": "trained without trajectory tokens", "shuffled": "full model, another trajectory's render",
           "shuffled_trajectory": "full model, another trajectory's tokens (its own render)",
           "seed_video": "floor: the seed's own video", "still_first_frame": "floor: truth's first frame held still",
           "mean_frame": "floor: the mean training frame",
+          "token_scale": "reference: the truth blurred to the full model's token size",
           "truth": "check: the truth video itself (the detector's own error)"}
 BIN = Path(sys.executable).parent
 #: the training noise levels of a model trained from scratch: EDM's (Karras et al. 2022: log sigma
@@ -467,34 +470,50 @@ def aligned_seed_video(seed_video: np.ndarray, seed_traj, traj) -> np.ndarray:
 SIGMAS = (0.03, 0.1, 0.3, 1.0, 3.0, 10.0)
 
 
-def denoising_by_sigma(model: Path, latents: Path, windows: int = 8) -> dict[float, float]:
-    """How well a trained model recovers clean training latents from each noise level: the mean
-    squared error of its x0 estimate over that of the noisy input (sigma^2); above 1, the model
-    makes a sample worse at that level (its training never reached it)."""
+def denoising_by_sigma(model: Path, latents: Path, held_out: list[tuple[np.ndarray, np.ndarray]] = (),
+                       window: int = 9, windows: int = 8) -> dict[str, dict[float, float]]:
+    """How well a trained model recovers clean latents from each noise level: the mean squared
+    error of its x0 estimate over that of the noisy input (sigma^2); above 1, the model makes a
+    sample worse at that level (its training never reached it). ``train``: the first window of
+    ``windows`` cached training episodes; ``held_out``: the first ``window`` frames of each
+    (truth video, render) pair given, encoded here: the same figure on trajectories it never saw
+    (near ``train``: the model does not overfit its seeds, one step at a time)."""
     import torch
     from anchordream_cosmos.backbone import CosmosBackbone
     from safetensors import safe_open
 
     backbone = CosmosBackbone(model=model, device="cpu", safety_checker="none", max_sequence_length=MAX_TEXT)
     tr = backbone.transformer.eval()
+    anchored = bool(tr.config.anchor_channels)
     text = backbone.encode_text(PROMPT)
-    generator = torch.Generator().manual_seed(0)
-    ratios = {s: [] for s in SIGMAS}
+    sets = {"train": []}
     for path in sorted(latents.glob("*.safetensors"))[:windows]:
         with safe_open(str(path), framework="pt") as f:
-            x0 = f.get_slice("real")[0:1]
-            anchor = f.get_slice("render")[0:1] if "render" in f.keys() and tr.config.anchor_channels else None  # noqa: SIM118
-        _, _, frames, h, w = x0.shape
-        scale = backbone.pipe.vae_scale_factor_spatial
-        for sigma in SIGMAS:
-            t = sigma / (1 + sigma)
-            x = (1 - t) * x0 + t * torch.randn(x0.shape, generator=generator)
-            with torch.no_grad():
-                v = tr(hidden_states=x, timestep=torch.full((1, 1, frames, 1, 1), t), encoder_hidden_states=text,
-                       anchor_latents=anchor, condition_mask=torch.zeros(1, 1, frames, h, w),
-                       padding_mask=torch.zeros(1, 1, h * scale, w * scale), return_dict=False)[0]
-            ratios[sigma].append(float(((x - t * v - x0) ** 2).mean()) / sigma ** 2)
-    return {s: float(np.mean(r)) for s, r in ratios.items()}
+            sets["train"].append((f.get_slice("real")[0:1], f.get_slice("render")[0:1] if anchored and "render" in f.keys() else None))  # noqa: SIM118
+
+    def encoded(frames: np.ndarray):
+        with torch.no_grad():
+            return backbone.pipe.encode_render(backbone._to_video(fit_length(frames, window))).cpu()
+
+    if held_out:
+        sets["held_out"] = [(encoded(truth), encoded(render) if anchored else None) for truth, render in held_out[:windows]]
+    generator = torch.Generator().manual_seed(0)
+    scale = backbone.pipe.vae_scale_factor_spatial
+    out = {}
+    for name, pairs in sets.items():
+        ratios = {s: [] for s in SIGMAS}
+        for x0, anchor in pairs:
+            _, _, frames, h, w = x0.shape
+            for sigma in SIGMAS:
+                t = sigma / (1 + sigma)
+                x = (1 - t) * x0 + t * torch.randn(x0.shape, generator=generator)
+                with torch.no_grad():
+                    v = tr(hidden_states=x, timestep=torch.full((1, 1, frames, 1, 1), t), encoder_hidden_states=text,
+                           anchor_latents=anchor, condition_mask=torch.zeros(1, 1, frames, h, w),
+                           padding_mask=torch.zeros(1, 1, h * scale, w * scale), return_dict=False)[0]
+                ratios[sigma].append(float(((x - t * v - x0) ** 2).mean()) / sigma ** 2)
+        out[name] = {s: float(np.mean(r)) for s, r in ratios.items()}
+    return out
 
 
 def measure(videos: dict, evaluated: list[dict], trajectories: dict, drawn: dict, cam) -> dict:
@@ -738,7 +757,8 @@ def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, exp
         if name not in results:
             continue
         r = results[name]
-        lines.append(f"| {LABELS[name]} | {fmt(r['first_px'])} / {fmt(r['first_cm'])} | {fmt(r['grasp_px'])} / "
+        label = LABELS[name] + (f" ({r['side']}x{r['side']} px)" if "side" in r else "")
+        lines.append(f"| {label} | {fmt(r['first_px'])} / {fmt(r['first_cm'])} | {fmt(r['grasp_px'])} / "
                      f"{fmt(r['grasp_cm'])} | {fmt(r['end_px'])} / {fmt(r['end_cm'])} | {r['found']:.0%} | "
                      f"{r['robot_psnr']:.1f} dB | {r['frame_psnr']:.1f} dB |")
     lines += ["", "Medians over trajectories of the error at that frame ('lost': the median trajectory's generated "
@@ -753,15 +773,18 @@ def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, exp
     lines += ["## Training", "", "| row | steps | wall time | final loss (mean of last 100) | x0 error / noise at "
               "sigma " + ", ".join(map(str, SIGMAS)) + " |", "|---|---|---|---|---|"]
     for row, t in trained.items():
-        by_sigma = ", ".join(f"{v:.2g}" for v in t.get("by_sigma", {}).values())
+        by_sigma = "; ".join(f"{where.replace('_', '-')} " + ", ".join(f"{v:.2g}" for v in ratios.values())
+                             for where, ratios in t.get("by_sigma", {}).items())
         if t.get("given"):
             lines.append(f"| {row} | given: {t['model']} (transformer sha256 {t['given']}...), not trained in this run "
                          "| | | |")
             continue
         lines.append(f"| {row} | {t['steps']} | {t['seconds'] / 60:.1f} min | {np.mean(t['loss'][-100:]):.4f} | "
                      f"{by_sigma} |")
-    lines += ["", "x0 error / noise: the trained model's x0 estimate from training latents noised to sigma, its mean "
-              "squared error over sigma^2 (the noisy input's own); below 1 the model denoises at that level."]
+    lines += ["", "x0 error / noise: the trained model's x0 estimate from latents noised to sigma, its mean "
+              "squared error over sigma^2 (the noisy input's own); below 1 the model denoises at that level; 'train' "
+              "on training windows, 'held-out' on the first window of held-out truth videos with their renders "
+              "(near 'train': no overfitting of the seeds at one denoising step)."]
     lines += ["", "Stage times this sitting (s): " + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()), "",
               " ".join(f"![{alt}]({name}.png)" for name, alt in (("loss", "loss"), ("error_by_frame", "error by frame"))
                        if (out / f"{name}.png").is_file()), ""]
@@ -846,9 +869,6 @@ def main(argv=None) -> int:
     truth = timed("truth", replay_truth, out, c)
     trained = {row: given_model(args.full_model.resolve()) if row == "full" and args.full_model
                else timed(f"train {row}", train_row, out, c, row) for row in args.rows}
-    for row, t in trained.items():
-        if not t.get("given"):
-            t["by_sigma"] = denoising_by_sigma(t["model"], row_folder(out, c, row) / "train" / "latents")
     cam = camera(out)
     from anchordream_robosuite.replay import read_truth
 
@@ -856,6 +876,10 @@ def main(argv=None) -> int:
     evaluated = evaluation_set(episodes, c["evaluate"])
     trajectories = {t.id: t for t in load_trajectories(out / "expansion" / "trajectories")}
     drawn = timed("render", renders, out, c, evaluated, trajectories, cam)
+    for row, t in trained.items():
+        if not t.get("given"):
+            t["by_sigma"] = denoising_by_sigma(t["model"], row_folder(out, c, row) / "train" / "latents",
+                                               [(e["frames"], drawn[e["id"]][0]) for e in evaluated], c["window"])
     videos = timed("generate", generate_all, out, c, trained, evaluated, trajectories, drawn)
     # floors
     from anchordream.plugins import get_manager
@@ -871,9 +895,17 @@ def main(argv=None) -> int:
                                                         trajectories[e["id"]]) for e in evaluated}
     videos["still_first_frame"] = {e["id"]: np.repeat(e["frames"][:1], len(e["frames"]), axis=0) for e in evaluated}
     videos["mean_frame"] = {e["id"]: np.repeat(mean_frame[None], len(e["frames"]), axis=0) for e in evaluated}
+    if "full" in trained:   # what the model's tokens resolve, for scale (not a ceiling: a token can carry more)
+        from anchordream_cosmos.model_folder import ModelFolder
+        from anchordream_robosuite.fidelity import blurred_to_blocks
+
+        side = ModelFolder.read(trained["full"]["model"]).geometry.divisor
+        videos["token_scale"] = {e["id"]: blurred_to_blocks(e["frames"], side) for e in evaluated}
     # the truth itself, its cube found by the detector: what is left is the detector's own error
     videos["truth"] = {e["id"]: e["frames"] for e in evaluated}
     results = timed("measure", measure, videos, evaluated, trajectories, drawn, cam)
+    if "token_scale" in results:
+        results["token_scale"]["side"] = side
     detector = detector_check(episodes)
     for name in results:
         if name != "truth":

@@ -126,6 +126,25 @@ def framewise_psnr(a: np.ndarray, b: np.ndarray, masks: np.ndarray | None = None
                      zip(a, b, masks if masks is not None else [None] * len(a))])
 
 
+def blurred_to_blocks(frames: np.ndarray, side: int) -> np.ndarray:
+    """Video (T, H, W, 3) uint8 averaged over ``side`` x ``side`` blocks (edge blocks padded with
+    the border) and spread back over the pixels bilinearly, pixel centres aligned: the truth at a
+    model's token size, what a model that gets each token's mean colour right and nothing finer
+    would paint. ``side`` 1 gives the frames back."""
+    from scipy import ndimage
+
+    frames = np.asarray(frames)
+    if side < 1:
+        raise ValueError(f"block side must be at least 1, got {side}")
+    if side == 1:
+        return frames.copy()
+    t, h, w, c = frames.shape
+    padded = np.pad(frames.astype(np.float64), ((0, 0), (0, -h % side), (0, -w % side), (0, 0)), mode="edge")
+    blocks = padded.reshape(t, padded.shape[1] // side, side, padded.shape[2] // side, side, c).mean(axis=(2, 4))
+    spread = ndimage.zoom(blocks, (1, side, side, 1), order=1, mode="nearest", grid_mode=True)
+    return np.clip(np.rint(spread[:, :h, :w]), 0, 255).astype(np.uint8)
+
+
 def median_finite_aware(values: np.ndarray) -> float:
     """The median of the scored values (NaN dropped), +inf counted as the largest."""
     values = np.asarray(values, float)

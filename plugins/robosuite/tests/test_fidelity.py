@@ -98,3 +98,20 @@ def test_cube_errors_report_the_first_frame_the_grasp_and_the_end_of_a_known_vid
     assert errors["grasp_cm"] > 0 and np.isfinite(errors["grasp_cm"])
     # a generated video longer than its truth is cut to it
     assert cube_errors(_camera(), truth, np.concatenate([generated, generated]), traj)["px"].shape == (5,)
+
+
+def test_blurring_to_blocks_keeps_what_varies_slower_than_a_block_and_removes_what_varies_within_one():
+    from anchordream_robosuite.fidelity import blurred_to_blocks
+
+    ramp = np.broadcast_to(np.arange(96, dtype=np.uint8)[None, None, :, None], (2, 96, 96, 3)).copy()
+    blurred = blurred_to_blocks(ramp, 8)
+    assert blurred.shape == ramp.shape and blurred.dtype == np.uint8
+    # a block's mean of a linear ramp is its centre's value, and bilinear spreading of those is the ramp again
+    assert np.abs(blurred[:, :, 4:92].astype(int) - ramp[:, :, 4:92]).max() <= 1
+    stripes = np.zeros((1, 16, 16, 3), np.uint8)
+    stripes[:, :, ::2] = 200            # a stripe a pixel wide: finer than a block of 2
+    assert np.unique(blurred_to_blocks(stripes, 2)).tolist() == [100]
+    odd = np.random.default_rng(0).integers(0, 256, (1, 10, 13, 3), dtype=np.uint8)
+    assert blurred_to_blocks(odd, 4).shape == odd.shape and (blurred_to_blocks(odd, 1) == odd).all()
+    with pytest.raises(ValueError, match="at least 1"):
+        blurred_to_blocks(odd, 0)

@@ -42,14 +42,25 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
     results = json.loads((out / "results.json").read_text())
     rows = results["results"]
     assert set(rows) == {"full", "no_render", "no_trajectory", "shuffled", "shuffled_trajectory", "seed_video",
-                         "still_first_frame", "mean_frame", "truth"}
+                         "still_first_frame", "mean_frame", "token_scale", "truth"}
     truth = rows["truth"]
     assert max(truth["first_px"], truth["grasp_px"], truth["end_px"]) < 1.5 and truth["found"] > 0.9
     assert truth["robot_psnr"] == truth["frame_psnr"] == 99   # identical frames (inf, reported as 99)
     # the still first frame is the truth at frame 0: the same error there
     assert rows["still_first_frame"]["first_px"] == truth["first_px"]
     assert results["detector"]["found"] > 0.9 and results["detector"]["median_px"] < 1.0
+    # for scale, the truth at the full model's token size: pixels per latent times latents per token
+    init = out / "models" / "full" / "init"
+    side = (json.loads((init / "vae" / "config.json").read_text())["spatial_compression_ratio"]
+            * json.loads((init / "transformer" / "config.json").read_text())["patch_size"][1])
+    assert rows["token_scale"]["side"] == side and rows["token_scale"]["robot_psnr"] < 99
     report = (out / "report.md").read_text()
+    assert f"| reference: the truth blurred to the full model's token size ({side}x{side} px) |" in report
+    # the one-step denoising check on training windows and on the held-out truth the rows are measured on
+    by_sigma = results["trained"]["full"]["by_sigma"]
+    assert set(by_sigma) == {"train", "held_out"} and all(len(v) == 6 and all(np.isfinite(list(v.values())))
+                                                         for v in by_sigma.values())
+    assert "; held-out " in report
     assert "| full model (render + trajectory + text) |" in report and "## Goals" in report
     assert "trajectory tokens of rotation_6d features, standardised" in report   # anchordream-cosmos-init's default
     assert "50% of samples the generation's first window" in report
