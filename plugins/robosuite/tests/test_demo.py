@@ -56,8 +56,8 @@ def test_the_demo_manifest_renders_as_its_model_was_trained(tmp_path):
     config = json.loads((model_folder() / "transformer" / "config.json").read_text())
     committed = manifest(model_folder(), 1, 0.8)
     assert committed["render"]["params"] == {"key_state_ghost": config["render_key_state_ghost"]} == {
-        "key_state_ghost": 0.6}
-    assert parse_manifest(committed, check_files=False).render.params["key_state_ghost"] == 0.6
+        "key_state_ghost": 1.0}
+    assert parse_manifest(committed, check_files=False).render.params["key_state_ghost"] == 1.0
     plain = tmp_path / "model"
     shutil.copytree(model_folder(), plain)
     (plain / "transformer" / "config.json").write_text(json.dumps({**config, "render_key_state_ghost": 0.0}))
