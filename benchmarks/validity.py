@@ -98,7 +98,7 @@ def config(args) -> dict:
                 "window": 9, "denoise": 2, "model": ["--layers", "1", "--heads", "2", "--head-dim", "16", "--transformer-patch", "4"],
                 "checkpoint_every": 1, "first_window_share": args.first_window_share, "serial": True,
                 "summary": ["--trajectory-summary", str(args.trajectory_summary)] if args.trajectory_summary else [],
-                "ghost": args.key_state_ghost}
+                "ghost": args.key_state_ghost, "condition": args.condition_frames}
     return {"seeds": args.seeds, "per_seed": args.per_seed, "truth_per_seed": args.truth_per_seed, "size": 96, "every": 4, "evaluate": args.evaluate,
             "steps": args.steps, "batch": args.batch, "window": args.window, "denoise": args.denoise,
             "model": ["--layers", str(args.layers), "--heads", str(args.heads), "--head-dim", str(args.head_dim),
@@ -107,7 +107,7 @@ def config(args) -> dict:
                       *(["--raw-trajectory-features"] if args.raw_trajectory_features else [])],
             "summary": ["--trajectory-summary", str(args.trajectory_summary)] if args.trajectory_summary else [],
             "checkpoint_every": 100, "object_weight": args.object_weight, "first_window_share": args.first_window_share,
-            "ghost": args.key_state_ghost}
+            "ghost": args.key_state_ghost, "condition": args.condition_frames}
 
 
 def render_params(c: dict) -> dict:
@@ -420,7 +420,8 @@ def generate_all(out: Path, c: dict, rows: dict, evaluated: list[dict], trajecto
     from anchordream.generation import GenerationSettings
 
     robot = anchordream.embodiment("panda")
-    settings = GenerationSettings(steps=c["denoise"], guidance=1.0, window=c["window"], condition_frames=1, seed=0)
+    settings = GenerationSettings(steps=c["denoise"], guidance=1.0, window=c["window"],
+                                  condition_frames=c.get("condition", 1), seed=0)
     videos: dict[str, dict[str, np.ndarray]] = {}
     swaps = [SWAPS[swap] for swap in c["swaps"]] if "full" in rows else []
     plan = [(row, row) for row in rows] + [(name, "full") for name in swaps]
@@ -431,7 +432,8 @@ def generate_all(out: Path, c: dict, rows: dict, evaluated: list[dict], trajecto
             # by the model's step: a row trained further (--steps) generates anew
             trained = f"given-{rows[row]['given']}" if rows[row].get("given") else f"step{rows[row]['steps']}"
             # another start or another render: other videos
-            path = out / "generated" / f"{name}-{trained}{variant(c, row)}" / f"{e['id']}.safetensors"
+            carried = f"-condition{c['condition']}" if c.get("condition", 1) != 1 else ""
+            path = out / "generated" / f"{name}-{trained}{variant(c, row)}{carried}" / f"{e['id']}.safetensors"
             if not path.is_file() and backbone is None:
                 backbone = anchordream.backbone("cosmos", robot, model=rows[row]["model"], device="cpu",
                                                 safety_checker="none", max_sequence_length=MAX_TEXT)
@@ -749,7 +751,8 @@ def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, exp
     lines = ["# Anchoring against robosuite's truth (Lift)", "",
              f"{c['seeds']} seeds (cube within +-10 cm), {expansion['accepted']} expanded trajectories at +-10 cm "
              f"(held out), {len(results['full']['curves']) if 'full' in results else 0} of them generated per row; "
-             f"agentview {c['size']}x{c['size']} at 5 fps, windows of {c['window']} frames, {c['denoise']} denoising "
+             f"agentview {c['size']}x{c['size']} at 5 fps, windows of {c['window']} frames "
+             f"(each continuing from the last {c.get('condition', 1)} generated), {c['denoise']} denoising "
              "steps, guidance 1.", "", f"Model: {model_line(c, out, trained.get('full'))}.", "",
              "| row | first frame px / cm | grasp px / cm | end px / cm | cube found | robot PSNR (mask) | frame PSNR |",
              "|---|---|---|---|---|---|---|"]
@@ -829,6 +832,9 @@ def main(argv=None) -> int:
     parser.add_argument("--denoise", type=int, default=20, help="denoising steps per window")
     parser.add_argument("--window", type=int, default=17,
                         help="frames a training sample and a generated window hold (17: 3.4 s at 5 fps)")
+    parser.add_argument("--condition-frames", type=int, default=1,
+                        help="generated frames a window continues from (the model trains on 0 to 2 latent "
+                             "frames; the linear patch autoencoder keeps one latent frame a frame)")
     parser.add_argument("--truth-per-seed", type=int, default=1,
                         help="expanded trajectories of each seed replayed for their truth (and so generated)")
     parser.add_argument("--evaluate", type=int, default=30, help="most truth trajectories generated per row")
@@ -852,6 +858,9 @@ def main(argv=None) -> int:
     if args.init_model and (args.full_model or args.rows != ["full"]):
         parser.error("--init-model trains the full row only, and not with --full-model: give --rows full")
     c = {**config(args), "swaps": tuple(args.swaps)}
+    if not 1 <= c["condition"] < c["window"]:
+        parser.error(f"--condition-frames must be at least 1 and under the window's {c['window']} frames, "
+                     f"got {c['condition']}")
     if args.init_model:
         c.update(init=str(args.init_model.resolve()), init_digest=weights_digest(args.init_model.resolve(), "--init-model"))
     out = args.out.resolve()

@@ -101,6 +101,14 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
     assert len(list((out / "generated").glob("shuffled_trajectory-given-*/*.safetensors"))) == len(rows["full"]["curves"])
     assert not list((out / "generated").glob("shuffled-given-*"))
     assert "shuffled" not in json.loads((out / "results.json").read_text())["results"]
+    # each window continuing from the last two generated frames: the same model, its videos kept apart
+    carried = _run(out, "--rows", "full", "--full-model", str(out / "models" / "full" / "train" / "model"),
+                   "--swaps", "--condition-frames", "2")
+    assert carried.returncode == 0, carried.stdout[-2000:] + carried.stderr[-2000:]
+    assert len(list((out / "generated").glob("full-given-*-condition2/*.safetensors"))) == len(rows["full"]["curves"])
+    assert "each continuing from the last 2 generated" in (out / "report.md").read_text()
+    too_many = _run(out, "--rows", "full", "--condition-frames", "9")
+    assert too_many.returncode == 2 and "--condition-frames must be" in too_many.stderr
     # the trained model trained on from (--init-model) on renders with the key-state ghost: no new
     # init, its own folder, a model that records its renders, its renders and videos kept apart
     trained_model = out / "models" / "full" / "train" / "model"
