@@ -525,7 +525,7 @@ def measure(videos: dict, evaluated: list[dict], trajectories: dict, drawn: dict
     results = {}
     for name, by_id in videos.items():
         per = {moment: ([], []) for moment in MOMENTS}
-        curves, robot_psnr, frame_psnr, found = [], [], [], []
+        curves, robot_psnr, robot_frames, frame_psnr, found = [], [], [], [], []
         for e in evaluated:
             truth, generated = e["frames"], by_id[e["id"]]
             render, mask = drawn[e["id"]]
@@ -535,13 +535,20 @@ def measure(videos: dict, evaluated: list[dict], trajectories: dict, drawn: dict
                 per[moment][1].append(errors[f"{moment}_cm"])
             curves.append(errors["cm"])
             found.append(errors["found"])
-            robot_psnr.append(np.nanmean(np.where(np.isinf(p := framewise_psnr(generated, truth, mask)), 99, p)))
+            robot_frames.append(np.where(np.isinf(p := framewise_psnr(generated, truth, mask)), 99, p))
+            robot_psnr.append(np.nanmean(robot_frames[-1]))
             frame_psnr.append(np.nanmean(np.where(np.isinf(p := framewise_psnr(generated, truth)), 99, p)))
         results[name] = {
             **{f"{key}_px": median_finite_aware(np.array(v[0])) for key, v in per.items()},
             **{f"{key}_cm": median_finite_aware(np.array(v[1])) for key, v in per.items()},
             "found": float(np.mean(found)), "robot_psnr": float(np.mean(robot_psnr)),
+            # frame 0 left out: every row is given the truth's first frame, and the still floor is it
+            # (infinite PSNR, counted 99 dB in the mean above)
+            "robot_psnr_after_first": float(np.mean([np.nanmean(f[1:]) if len(f) > 1 else np.nan
+                                                     for f in robot_frames])),
             "frame_psnr": float(np.mean(frame_psnr)), "curves": [c.tolist() for c in curves],
+            # per trajectory and frame: whether what a window got wrong is carried into the next
+            "robot_curves": [np.round(f, 2).tolist() for f in robot_frames],
             # per trajectory, in evaluation order: what the paired comparisons of rows are made of
             "per": {"first_cm": per["first"][1], "grasp_cm": per["grasp"][1], "end_cm": per["end"][1],
                     "robot_psnr": robot_psnr}}
@@ -643,7 +650,10 @@ def goals(r: dict) -> list[tuple[str, bool, str]]:
             at_least(seed["first_cm"], 2, full["first_cm"]) and at_least(seed["grasp_cm"], 2, full["grasp_cm"]),
             f"{fmt(full['first_cm'])} / {fmt(seed['first_cm'])} cm, {fmt(full['grasp_cm'])} / {fmt(seed['grasp_cm'])} cm"),
            ("robot PSNR inside the mask >= still-frame floor + 3 dB", full["robot_psnr"] >= still["robot_psnr"] + 3,
-            f"{full['robot_psnr']:.1f} vs {still['robot_psnr']:.1f} dB")]
+            f"{full['robot_psnr']:.1f} vs {still['robot_psnr']:.1f} dB"
+            + (f"; the floor's mean counts its frame 0, the truth itself, at 99 dB: from frame 1 on, "
+               f"{full['robot_psnr_after_first']:.1f} vs {still['robot_psnr_after_first']:.1f} dB"
+               if "robot_psnr_after_first" in still else ""))]
     if "shuffled" in r:
         s = r["shuffled"]
         out.append(("shuffled render: object error >= 2x the full model's (first frame, grasp)",
@@ -668,8 +678,9 @@ def contact_sheet(path: Path, name: str, videos: dict, evaluated: list[dict], dr
         (rows[0].shape[1] * 2, sum(r.shape[0] for r in rows[:-1]) * 2), Image.NEAREST).save(path)
 
 
-def line_plot(path: Path, lines: dict[str, tuple[np.ndarray, np.ndarray]], xlabel: str, ylabel: str) -> None:
-    """Named (x, y) lines on a log scale, saved as a PNG."""
+def line_plot(path: Path, lines: dict[str, tuple[np.ndarray, np.ndarray]], xlabel: str, ylabel: str, *,
+              log: bool = True, top: float | None = None) -> None:
+    """Named (x, y) lines (on a log scale unless ``log`` is false, cut at ``top``), saved as a PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -680,11 +691,49 @@ def line_plot(path: Path, lines: dict[str, tuple[np.ndarray, np.ndarray]], xlabe
         ax.plot(x, y, label=name)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.set_yscale("log")
+    if log:
+        ax.set_yscale("log")
+    if top is not None:
+        ax.set_ylim(top=top)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def stacked(curves: list[list[float]]) -> np.ndarray:
+    """Per-trajectory curves as one (trajectories, frames) array, NaN past each one's end, cut
+    where fewer than half the trajectories still run (a statistic of a few says little)."""
+    padded = np.full((len(curves), max(map(len, curves))), np.nan)
+    for i, curve in enumerate(curves):
+        padded[i, :len(curve)] = curve
+    running = np.sum([len(c) for c in curves] > np.arange(padded.shape[1])[:, None], axis=1)
+    return padded[:, :max(1, int(np.sum(running * 2 >= len(curves))))]
+
+
+def frame_means(curves: list[list[float]]) -> np.ndarray:
+    """The mean over trajectories at each frame index (NaN, a frame the mask leaves empty, left out)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(stacked(curves), axis=0)
+
+
+def robot_by_window(r: dict, c: dict) -> str:
+    """The full row's robot PSNR at the first frame (continued from the truth's first frame), over
+    the rest of the first window, and over each later window's new frames, means over trajectories."""
+    from anchordream.generation.windows import plan_windows
+
+    means = frame_means(r["robot_curves"])
+    spans = [(w.start + (w.condition if w.index else 1), w.stop)
+             for w in plan_windows(len(means), c["window"], c.get("condition", 1))]
+    parts = [f"frame 0 {means[0]:.1f} dB"] + [f"window {i + 1} (frames {a} to {min(b, len(means)) - 1}) "
+                                               f"{np.nanmean(means[a:b]):.1f} dB"
+                                               for i, (a, b) in enumerate(spans[:4]) if a < len(means)]
+    if len(spans) > 4:
+        parts.append(f"frames {spans[4][0]} on {np.nanmean(means[spans[4][0]:]):.1f} dB")
+    return "; ".join(parts)
 
 
 def plots(out: Path, results: dict, trained: dict) -> None:
@@ -693,12 +742,15 @@ def plots(out: Path, results: dict, trained: dict) -> None:
     for name, r in results.items():
         if name == "truth":
             continue
-        padded = np.full((len(r["curves"]), max(len(c) for c in r["curves"])), np.nan)
-        for i, curve in enumerate(r["curves"]):
-            padded[i, :len(curve)] = curve
+        padded = stacked(r["curves"])
         median = np.nanmedian(np.where(np.isinf(padded), LOST_CM, padded), axis=0)
         errors[name] = (np.arange(len(median)), median)
     line_plot(out / "error_by_frame.png", errors, "frame (5 fps)", f"median cube error, cm (lost = {LOST_CM:g})")
+    robot = {name: (np.arange(len(m)), m) for name, r in results.items()
+             if name != "truth" and r.get("robot_curves") and len(m := frame_means(r["robot_curves"]))}
+    # cut at 25 dB: the still and seed floors start at the truth itself (99 dB)
+    line_plot(out / "robot_psnr_by_frame.png", robot, "frame (5 fps)", "robot PSNR inside the mask, dB (mean)",
+              log=False, top=25)
     losses = {}
     for row, t in trained.items():
         if not len(t["loss"]):
@@ -764,6 +816,9 @@ def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, exp
         lines.append(f"| {label} | {fmt(r['first_px'])} / {fmt(r['first_cm'])} | {fmt(r['grasp_px'])} / "
                      f"{fmt(r['grasp_cm'])} | {fmt(r['end_px'])} / {fmt(r['end_cm'])} | {r['found']:.0%} | "
                      f"{r['robot_psnr']:.1f} dB | {r['frame_psnr']:.1f} dB |")
+    if results.get("full", {}).get("robot_curves"):
+        lines += ["", "Full model's robot PSNR through the video (each window's new frames): "
+                  f"{robot_by_window(results['full'], c)}."]
     lines += ["", "Medians over trajectories of the error at that frame ('lost': the median trajectory's generated "
               "frame shows no cube); PSNR: the mean over frames and trajectories. 'cube found': frames where the "
               "detector sees a red blob, which red speckle makes too: the position error is the measure.", "",
@@ -789,7 +844,8 @@ def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, exp
               "on training windows, 'held-out' on the first window of held-out truth videos with their renders "
               "(near 'train': no overfitting of the seeds at one denoising step)."]
     lines += ["", "Stage times this sitting (s): " + ", ".join(f"{k} {v:.0f}" for k, v in timings.items()), "",
-              " ".join(f"![{alt}]({name}.png)" for name, alt in (("loss", "loss"), ("error_by_frame", "error by frame"))
+              " ".join(f"![{alt}]({name}.png)" for name, alt in (("loss", "loss"), ("error_by_frame", "error by frame"),
+                                                                ("robot_psnr_by_frame", "robot PSNR by frame"))
                        if (out / f"{name}.png").is_file()), ""]
     lines += [f"![{name}](sheet_{name}.png)" for name in results if (out / f"sheet_{name}.png").is_file()]
     text = "\n".join(lines) + "\n"

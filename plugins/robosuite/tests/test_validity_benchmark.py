@@ -74,7 +74,20 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
     # the ablations against the full model, trajectory by trajectory
     assert "## What each input adds" in report and "| trained without trajectory tokens |" in report
     assert all(len(rows[name]["per"]["grasp_cm"]) == len(rows["full"]["curves"]) for name in rows)
-    for picture in ("loss.png", "error_by_frame.png", "sheet_full.png", "sheet_shuffled.png"):
+    # robot PSNR frame by frame: its mean is the table's, and the report follows it window by window
+    for name in ("full", "still_first_frame"):
+        curves = rows[name]["robot_curves"]
+        assert [len(c) for c in curves] == [len(c) for c in rows[name]["curves"]]
+        assert np.isclose(np.mean([np.nanmean(c) for c in curves]), rows[name]["robot_psnr"], atol=0.01)   # kept to 0.01 dB
+    # the still floor's frame 0 is the truth (99 dB in its mean); the goal says what it is without it
+    still = rows["still_first_frame"]
+    assert still["robot_psnr_after_first"] < still["robot_psnr"] and np.isclose(
+        still["robot_psnr_after_first"], np.mean([np.nanmean(c[1:]) for c in still["robot_curves"]]), atol=0.01)
+    assert f"from frame 1 on, {rows['full']['robot_psnr_after_first']:.1f} vs " in report
+    assert "Full model's robot PSNR through the video (each window's new frames): frame 0 " in report
+    assert "window 2 (frames 9 to " in report
+    for picture in ("loss.png", "error_by_frame.png", "robot_psnr_by_frame.png", "sheet_full.png",
+                    "sheet_shuffled.png"):
         assert (out / picture).stat().st_size > 1000, picture
     # the tokens' share of the first window's loss, from the full row's own training manifest
     run_files = sorted(str(p.relative_to(out)) for p in (out / "models" / "full" / "train").rglob("*"))
