@@ -421,7 +421,7 @@ def generate_all(out: Path, c: dict, rows: dict, evaluated: list[dict], trajecto
 
     robot = anchordream.embodiment("panda")
     settings = GenerationSettings(steps=c["denoise"], guidance=1.0, window=c["window"],
-                                  condition_frames=c.get("condition", 1), seed=0)
+                                  condition_frames=c["condition"], seed=0)
     videos: dict[str, dict[str, np.ndarray]] = {}
     swaps = [SWAPS[swap] for swap in c["swaps"]] if "full" in rows else []
     plan = [(row, row) for row in rows] + [(name, "full") for name in swaps]
@@ -432,7 +432,7 @@ def generate_all(out: Path, c: dict, rows: dict, evaluated: list[dict], trajecto
             # by the model's step: a row trained further (--steps) generates anew
             trained = f"given-{rows[row]['given']}" if rows[row].get("given") else f"step{rows[row]['steps']}"
             # another start or another render: other videos
-            carried = f"-condition{c['condition']}" if c.get("condition", 1) != 1 else ""
+            carried = f"-condition{c['condition']}" if c["condition"] != 1 else ""
             path = out / "generated" / f"{name}-{trained}{variant(c, row)}{carried}" / f"{e['id']}.safetensors"
             if not path.is_file() and backbone is None:
                 backbone = anchordream.backbone("cosmos", robot, model=rows[row]["model"], device="cpu",
@@ -727,11 +727,11 @@ def robot_by_window(r: dict, c: dict) -> str:
 
     means = frame_means(r["robot_curves"])
     spans = [(w.start + (w.condition if w.index else 1), w.stop)
-             for w in plan_windows(len(means), c["window"], c.get("condition", 1))]
+             for w in plan_windows(len(means), c["window"], c["condition"])]
     parts = [f"frame 0 {means[0]:.1f} dB"] + [f"window {i + 1} (frames {a} to {min(b, len(means)) - 1}) "
                                                f"{np.nanmean(means[a:b]):.1f} dB"
                                                for i, (a, b) in enumerate(spans[:4]) if a < len(means)]
-    if len(spans) > 4:
+    if len(spans) > 4 and spans[4][0] < len(means):
         parts.append(f"frames {spans[4][0]} on {np.nanmean(means[spans[4][0]:]):.1f} dB")
     return "; ".join(parts)
 
@@ -804,7 +804,7 @@ def report(out: Path, c: dict, results: dict, detector: dict, trained: dict, exp
              f"{c['seeds']} seeds (cube within +-10 cm), {expansion['accepted']} expanded trajectories at +-10 cm "
              f"(held out), {len(results['full']['curves']) if 'full' in results else 0} of them generated per row; "
              f"agentview {c['size']}x{c['size']} at 5 fps, windows of {c['window']} frames "
-             f"(each continuing from the last {c.get('condition', 1)} generated), {c['denoise']} denoising "
+             f"(each continuing from the last {c['condition']} generated), {c['denoise']} denoising "
              "steps, guidance 1.", "", f"Model: {model_line(c, out, trained.get('full'))}.", "",
              "| row | first frame px / cm | grasp px / cm | end px / cm | cube found | robot PSNR (mask) | frame PSNR |",
              "|---|---|---|---|---|---|---|"]
