@@ -98,7 +98,8 @@ def config(args) -> dict:
                 "window": 9, "denoise": 2, "model": ["--layers", "1", "--heads", "2", "--head-dim", "16", "--transformer-patch", "4"],
                 "checkpoint_every": 1, "first_window_share": args.first_window_share, "serial": True,
                 "summary": ["--trajectory-summary", str(args.trajectory_summary)] if args.trajectory_summary else [],
-                "ghost": args.key_state_ghost, "condition": args.condition_frames}
+                "ghost": args.key_state_ghost, "condition": args.condition_frames,
+                "precision": args.mixed_precision}
     return {"seeds": args.seeds, "per_seed": args.per_seed, "truth_per_seed": args.truth_per_seed, "size": 96, "every": 4, "evaluate": args.evaluate,
             "steps": args.steps, "batch": args.batch, "window": args.window, "denoise": args.denoise,
             "model": ["--layers", str(args.layers), "--heads", str(args.heads), "--head-dim", str(args.head_dim),
@@ -107,7 +108,7 @@ def config(args) -> dict:
                       *(["--raw-trajectory-features"] if args.raw_trajectory_features else [])],
             "summary": ["--trajectory-summary", str(args.trajectory_summary)] if args.trajectory_summary else [],
             "checkpoint_every": 100, "object_weight": args.object_weight, "first_window_share": args.first_window_share,
-            "ghost": args.key_state_ghost, "condition": args.condition_frames}
+            "ghost": args.key_state_ghost, "condition": args.condition_frames, "precision": args.mixed_precision}
 
 
 def render_params(c: dict) -> dict:
@@ -122,8 +123,9 @@ def ghost_suffix(c: dict) -> str:
 
 def variant(c: dict, row: str) -> str:
     """What sets a row's model apart from the plain from-scratch one: the model it was trained on
-    from (--init-model, the full row only) and the ghost of its renders; '' for neither."""
-    return (f"-from{c['init_digest']}" if c.get("init") and row == "full" else "") + ghost_suffix(c)
+    from (--init-model, the full row only), the ghost of its renders and bf16 autocast; '' for none."""
+    return ((f"-from{c['init_digest']}" if c.get("init") and row == "full" else "") + ghost_suffix(c)
+            + ("-bf16" if c.get("precision") == "bf16" else ""))
 
 
 def row_folder(out: Path, c: dict, row: str) -> Path:
@@ -156,7 +158,8 @@ def manifest(out: Path, c: dict, row: str | None, *, model: Path | None) -> dict
                                  min(200, c["steps"] // 10), "seed": 0, **FROM_SCRATCH_NOISE,
                                  **({"object_weight": c["object_weight"]} if c.get("object_weight") else {}),
                                  **({"first_window_share": c["first_window_share"]}
-                                    if c.get("first_window_share") else {})}}
+                                    if c.get("first_window_share") else {}),
+                                 **({"mixed_precision": "bf16"} if c.get("precision") == "bf16" else {})}}
     return m
 
 
@@ -796,6 +799,8 @@ def model_line(c: dict, out: Path, full: dict | None = None) -> str:
     if c.get("first_window_share"):
         line += (f", {c['first_window_share']:.0%} of samples the generation's first window (start 0, no "
                  "conditioning frame)")
+    if c.get("precision") == "bf16":
+        line += "; bf16 autocast (weights and optimiser float32)"
     return line
 
 
@@ -885,6 +890,10 @@ def main(argv=None) -> int:
     parser.add_argument("--trajectory-summary", type=int, default=0, metavar="STEPS",
                         help="anchordream-cosmos-init's flag: the trajectory at this many steps also added, as one "
                              "vector, to the timestep embedding (0: tokens only)")
+    parser.add_argument("--mixed-precision", choices=("no", "bf16"), default="no",
+                        help="train.params.mixed_precision of every row trained: bf16 autocasts the transformer "
+                             "(faster on a GPU or a CPU with bf16 instructions: benchmarks/precision.py); its models "
+                             "are kept apart (-bf16)")
     parser.add_argument("--denoise", type=int, default=20, help="denoising steps per window")
     parser.add_argument("--window", type=int, default=17,
                         help="frames a training sample and a generated window hold (17: 3.4 s at 5 fps)")

@@ -241,6 +241,30 @@ def test_full_training_resumed_matches_one_that_never_stopped(tmp_path, pairs, a
     assert all(torch.equal(trained[k], weights[1][k]) for k in trained)
 
 
+def test_bf16_autocast_trains_on_the_cpu_with_float32_weights_and_nearly_float32_loss(tmp_path, pairs, autoencoder):
+    """mixed_precision bf16 is no longer GPU-only: on a CPU it autocasts the transformer (faster
+    where the CPU has bf16 instructions), the weights, the optimiser and the saved model stay float32."""
+    from safetensors.torch import load_file
+
+    from anchordream_cosmos.scratch import build_scratch_model
+    from anchordream_cosmos.training.objective import velocity_loss
+
+    model = build_scratch_model(tmp_path / "model", autoencoder, **TINY)
+    full = trainer_for(model, tmp_path / "float32", pairs, 2)
+    half = trainer_for(model, tmp_path / "bf16", pairs, 2, mixed_precision="bf16")
+    batch = full.sample_batch(0)
+    with torch.no_grad():
+        exact, rounded = float(velocity_loss(full, batch)), float(velocity_loss(half, batch))
+    assert rounded != exact                                 # the autocast is on: bf16 rounds the matmuls
+    assert rounded == pytest.approx(exact, rel=0.02)        # and only rounds them
+    half.run()
+    assert all(p.dtype == torch.float32 for p in half.trainable)
+    log = json.loads((tmp_path / "bf16" / "loss.json").read_text())
+    assert len(log["loss"]) == 2 and all(np.isfinite(log["loss"]))
+    saved = load_file(str(tmp_path / "bf16" / "model" / "transformer" / "diffusion_pytorch_model.safetensors"))
+    assert {t.dtype for t in saved.values()} == {torch.float32}
+
+
 @pytest.mark.parametrize("ablation", ["no render", "no trajectory"])
 def test_ablation_folders_load_and_train_a_step(tmp_path, pairs, autoencoder, ablation):
     from anchordream_cosmos.loading import load_pipeline

@@ -175,6 +175,20 @@ def test_a_paired_comparison_gives_the_shift_between_rows_and_counts_a_lost_cube
     assert validity.paired_effect([float("nan")], [1.0])["n"] == 0
 
 
+def test_bf16_training_reaches_the_rows_manifest_and_keeps_its_models_apart(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("validity_benchmark", SCRIPT)
+    validity = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(validity)
+    base = {"per_seed": 1, "window": 9, "denoise": 2, "ghost": 1.0, "steps": 10, "batch": 2, "checkpoint_every": 5}
+    for precision, suffix, params in (("no", "full-ghost1", {}), ("bf16", "full-ghost1-bf16", {"mixed_precision": "bf16"})):
+        c = {**base, "precision": precision}
+        assert validity.row_folder(tmp_path, c, "full").name == suffix
+        train = validity.manifest(tmp_path, c, "full", model=tmp_path / "init")["train"]["params"]
+        assert {k: v for k, v in train.items() if k == "mixed_precision"} == params
+
+
 def test_two_runs_are_compared_trajectory_by_trajectory_and_other_trajectories_are_refused(tmp_path):
     compare = SCRIPT.with_name("validity_compare.py")
 

@@ -68,8 +68,6 @@ class CosmosTrainer:
         #: the global batch's samples this process draws
         self.samples = range(accelerator.process_index * settings.batch_size // processes,
                              (accelerator.process_index + 1) * settings.batch_size // processes)
-        if settings.params.mixed_precision == "bf16" and self.device.type != "cuda":
-            raise AnchorDreamError("train.params.mixed_precision bf16 is for GPUs; on the CPU use 'no'")
         _check_conditioning(settings, self.pipe.vae_scale_factor_temporal)
         self.pipe.vae.requires_grad_(False)
         self.episodes = summaries(episodes)
