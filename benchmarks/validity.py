@@ -306,6 +306,17 @@ def _flat(settings: dict) -> dict:
             **{k: v for k, v in train.items() if k != "params"}, **train["params"]}
 
 
+def keep_warmup(train: dict) -> None:
+    """A row trained on to more steps keeps the warmup it began with (``min(200, steps // 10)``
+    of its first sitting's steps), as its latest checkpoint records it: the trainer refuses to go
+    on from a checkpoint under another warmup."""
+    checkpoints = sorted((Path(train["output"]) / "checkpoints").glob("step-*/state.json"))
+    if checkpoints:
+        began = json.loads(checkpoints[-1].read_text())["settings"]["params"].get("warmup_steps")
+        if began is not None:
+            train["params"]["warmup_steps"] = began
+
+
 def check_row_settings(folder: Path, row: str, settings: dict) -> None:
     """A row's folder holds one model: refuse to train on (or measure) a model made with other
     settings, which the folder's name alone (row, start, ghost) does not tell apart."""
@@ -330,6 +341,7 @@ def train_row(out: Path, c: dict, row: str) -> dict:
     summary = c.get("summary", []) if row != "no_trajectory" else []   # part of the trajectory input
     init_flags = [*c["model"], *summary, *INIT_FLAGS[row]]
     content = manifest(out, c, row, model=init)
+    keep_warmup(content["train"])
     settings = row_settings(c, row, init_flags, content["train"])
     check_row_settings(folder, row, settings)
     if not (folder / "train.yaml").is_file():   # a new row (an older one's init flags went unrecorded)

@@ -189,6 +189,27 @@ def test_bf16_training_reaches_the_rows_manifest_and_keeps_its_models_apart(tmp_
         assert {k: v for k, v in train.items() if k == "mixed_precision"} == params
 
 
+def test_a_row_trained_on_to_more_steps_keeps_the_warmup_it_began_with(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("validity_benchmark", SCRIPT)
+    validity = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(validity)
+    c = {"per_seed": 1, "window": 9, "denoise": 2, "steps": 1300, "batch": 2, "checkpoint_every": 100}
+    first = validity.manifest(tmp_path, c, "full", model=tmp_path / "init")["train"]
+    assert first["params"]["warmup_steps"] == 130
+    validity.keep_warmup(first)                                  # a new row: its own steps decide
+    assert first["params"]["warmup_steps"] == 130
+    # its first sitting stopped at a checkpoint (the trainer's state.json records its settings)
+    state = Path(first["output"]) / "checkpoints" / "step-001300" / "state.json"
+    state.parent.mkdir(parents=True)
+    state.write_text(json.dumps({"step": 1300, "settings": {"params": first["params"]}}))
+    more = validity.manifest(tmp_path, {**c, "steps": 2300}, "full", model=tmp_path / "init")["train"]
+    assert more["params"]["warmup_steps"] == 200                 # what 2300 steps alone would give
+    validity.keep_warmup(more)
+    assert more["params"]["warmup_steps"] == 130 and more["steps"] == 2300
+
+
 def test_two_runs_are_compared_trajectory_by_trajectory_and_other_trajectories_are_refused(tmp_path):
     compare = SCRIPT.with_name("validity_compare.py")
 
