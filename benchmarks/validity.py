@@ -310,9 +310,11 @@ def keep_warmup(train: dict) -> None:
     """A row trained on to more steps keeps the warmup it began with (``min(200, steps // 10)``
     of its first sitting's steps), as its latest checkpoint records it: the trainer refuses to go
     on from a checkpoint under another warmup."""
-    checkpoints = sorted((Path(train["output"]) / "checkpoints").glob("step-*/state.json"))
+    from anchordream_cosmos.training.checkpoints import checkpoints_in
+
+    checkpoints = checkpoints_in(train["output"])
     if checkpoints:
-        began = json.loads(checkpoints[-1].read_text())["settings"]["params"].get("warmup_steps")
+        began = json.loads((checkpoints[-1] / "state.json").read_text())["settings"]["params"].get("warmup_steps")
         if began is not None:
             train["params"]["warmup_steps"] = began
 

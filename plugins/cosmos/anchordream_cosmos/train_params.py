@@ -31,7 +31,7 @@ class TrainParams(BaseModel):
     weight_decay: float = Field(0.01, ge=0, description="AdamW weight decay")
     mixed_precision: Literal["no", "bf16"] = Field(
         "no", description="bf16: autocast the transformer (weights and optimiser stay float32); on a GPU, or on a CPU "
-                          "with bf16 instructions (AVX512-BF16, AMX), where it is faster: benchmarks/train.py")
+                          "with bf16 instructions (AVX512-BF16, AMX), where it is faster: benchmarks/precision.py")
     log_sigma_mean: float = Field(
         0.0, description="mean of log(sigma) before the video adjustment: Cosmos-Predict2 Video2World's EDMSDE "
                          "p_mean=0.0 (config_video2world.py at its first release; its scheduler's sample_sigma "

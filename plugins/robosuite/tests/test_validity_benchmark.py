@@ -35,6 +35,16 @@ def _run(out: Path, *args: str) -> subprocess.CompletedProcess:
                           text=True, timeout=900, env={**os.environ, "ANCHORDREAM_PROGRESS": "0"})
 
 
+def _validity_module():
+    """benchmarks/validity.py imported as a module (it is a script, not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("validity_benchmark", SCRIPT)
+    validity = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(validity)
+    return validity
+
+
 def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(tmp_path):
     out = tmp_path / "validity"
     done = _run(out)
@@ -158,11 +168,7 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
 
 
 def test_a_paired_comparison_gives_the_shift_between_rows_and_counts_a_lost_cube_at_30_cm():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("validity_benchmark", SCRIPT)
-    validity = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(validity)
+    validity = _validity_module()
     full = [1.0, 2.0, 3.0, 4.0, 5.0]
     moved = validity.paired_effect([x + 2.5 for x in full], full)      # every trajectory 2.5 cm worse
     assert moved == {"median": 2.5, "low": 2.5, "high": 2.5, "worse": 5, "n": 5, "found_median": 2.5, "found_n": 5}
@@ -176,11 +182,7 @@ def test_a_paired_comparison_gives_the_shift_between_rows_and_counts_a_lost_cube
 
 
 def test_bf16_training_reaches_the_rows_manifest_and_keeps_its_models_apart(tmp_path):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("validity_benchmark", SCRIPT)
-    validity = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(validity)
+    validity = _validity_module()
     base = {"per_seed": 1, "window": 9, "denoise": 2, "ghost": 1.0, "steps": 10, "batch": 2, "checkpoint_every": 5}
     for precision, suffix, params in (("no", "full-ghost1", {}), ("bf16", "full-ghost1-bf16", {"mixed_precision": "bf16"})):
         c = {**base, "precision": precision}
@@ -190,11 +192,7 @@ def test_bf16_training_reaches_the_rows_manifest_and_keeps_its_models_apart(tmp_
 
 
 def test_a_row_trained_on_to_more_steps_keeps_the_warmup_it_began_with(tmp_path):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("validity_benchmark", SCRIPT)
-    validity = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(validity)
+    validity = _validity_module()
     c = {"per_seed": 1, "window": 9, "denoise": 2, "steps": 1300, "batch": 2, "checkpoint_every": 100}
     first = validity.manifest(tmp_path, c, "full", model=tmp_path / "init")["train"]
     assert first["params"]["warmup_steps"] == 130

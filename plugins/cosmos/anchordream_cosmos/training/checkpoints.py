@@ -62,7 +62,12 @@ def save_checkpoint(trainer) -> Path:
 
 
 def list_checkpoints(trainer) -> list[Path]:
-    folder = trainer.output / "checkpoints"
+    return checkpoints_in(trainer.output)
+
+
+def checkpoints_in(output: Path) -> list[Path]:
+    """The checkpoint folders a run into ``output`` (its ``train.output``) left, oldest first."""
+    folder = Path(output) / "checkpoints"
     found = [p for p in folder.glob("step-*") if p.is_dir()] if folder.is_dir() else []
     return sorted(found, key=lambda p: int(p.name.split("-")[1]))
 
