@@ -1,9 +1,17 @@
 """``anchordream-cosmos-init MANIFEST OUT``: a model folder to train from scratch on a run's own data.
 
-The autoencoder is fitted to the frames the model will be trained on: the manifest's training
-pairs (each seed's real video and its robot-only render, tiled as training tiles them), a
-subsample of at most ``--max-frames`` frames of each. Its reconstruction PSNR on those frames
-is printed for each kind, since it bounds what any model on its latents can draw. The folder
+The autoencoder is fitted to the real frames of the manifest's training pairs (each seed's real
+video, tiled as training tiles it), a subsample of at most ``--max-frames``: they are what it
+decodes, since a generated video is only ever a real video's latents. The render only conditions
+(the transformer reads its latents), so ``--autoencoder-frames real+render`` (what every model
+before 2026-12-25 was fitted to) adds as many render frames, which can cost the real frames what
+the model must paint. On Lift with the key-state ghost drawn into the renders (a blue robot at the
+grasp), the PCA spent components on the blue. On the truth frames of 50 held-out trajectories,
+the cube's redness (R - (G + B) / 2 inside its segmentation; the truth's 64) and the frames' PSNR
+through each fit: real + plain renders 55 and 42.0 dB; real + ghosted renders 16 and 36.6 dB, so
+no model on those latents could paint a red cube; real frames alone 57 and 42.1 dB (fitted to
+those frames), the ghosted renders then at 25.5 dB. The reconstruction PSNR on the real and the
+render frames is printed, since it bounds what any model on its latents can draw. The folder
 (:func:`~.scratch.build_scratch_model`) is written atomically; the manifest's ``backbone.model``
 may already name it (its files are not checked here), so one manifest serves this command,
 ``anchordream train`` (``train.params.mode: full``) and generation.
@@ -25,6 +33,9 @@ import numpy as np
 from anchordream.errors import AnchorDreamError
 from anchordream.generation.features import FEATURE_MODES
 
+#: ``--autoencoder-frames``: the frames the patch autoencoder is fitted to
+AUTOENCODER_FRAMES = ("real", "real+render")
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="anchordream-cosmos-init",
@@ -37,6 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--latent-scale", choices=("global", "channel"), default="global",
                         help="one std for every latent channel (default: detail stays small beside brightness) "
                              "or a std per channel (whitened)")
+    parser.add_argument("--autoencoder-frames", choices=AUTOENCODER_FRAMES, default="real",
+                        help="what the autoencoder is fitted to: the real frames (default: what it decodes) or "
+                             "the real and the render frames (the models before 2026-12-25)")
     parser.add_argument("--layers", type=_positive, default=6, help="transformer blocks")
     parser.add_argument("--heads", type=_positive, default=4, help="attention heads")
     parser.add_argument("--head-dim", type=_positive, default=32, help="width per head (width = heads x this)")
@@ -58,7 +72,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="feed the features as they are (metres, unit rotations), not standardised by the "
                              "seeds' mean and spread")
     parser.add_argument("--max-frames", type=_positive, default=2000,
-                        help="real frames (and as many render frames) the autoencoder is fitted to")
+                        help="real frames (and, with --autoencoder-frames real+render, as many render "
+                             "frames) the autoencoder is fitted to")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the weights and the patch sample")
     args = parser.parse_args(argv)
     try:
@@ -91,7 +106,8 @@ def init_model(args: argparse.Namespace) -> str:
         raise AnchorDreamError(f"{args.manifest}: seed.path {manifest.seed.path} not found; give the seed dataset")
     pairs = training_pairs(RunContext.from_manifest(manifest), args.trajectory_features)
     real, render = _subsample(pairs, args.max_frames)
-    autoencoder = fit_patch_autoencoder([real, render], patch_size=args.patch_size, z_dim=args.z_dim,
+    fitted = [real] if args.autoencoder_frames == "real" else [real, render]
+    autoencoder = fit_patch_autoencoder(fitted, patch_size=args.patch_size, z_dim=args.z_dim,
                                         seed=args.seed, scale=args.latent_scale)
     psnr = {kind: reconstruction_psnr(autoencoder, frames) for kind, frames in (("real", real), ("render", render))}
     patch = (args.temporal_patch, args.transformer_patch, args.transformer_patch)
@@ -102,7 +118,8 @@ def init_model(args: argparse.Namespace) -> str:
                         trajectory_features=args.trajectory_features, standardisation=stats,
                         trajectory_summary=args.trajectory_summary, seed=args.seed)
     width = args.heads * args.head_dim
-    return (f"autoencoder: {args.patch_size}x{args.patch_size} patches -> {args.z_dim} channels, PSNR "
+    return (f"autoencoder, fitted to the {args.autoencoder_frames} frames: {args.patch_size}x{args.patch_size} "
+            f"patches -> {args.z_dim} channels, PSNR "
             f"{psnr['real']:.1f} dB on {len(real)} real frames, {psnr['render']:.1f} dB on {len(render)} render "
             f"frames\nmodel: {args.layers} blocks of width {width}, transformer patch {'x'.join(map(str, patch))}, "
             f"{'no render' if args.no_render else 'anchored on the render'}, "

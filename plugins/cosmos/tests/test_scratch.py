@@ -144,7 +144,8 @@ def test_init_then_train_full_then_generate_from_the_trained_folder(train_folder
     assert init([str(manifest), str(train_folder / "scratch"), *INIT_ARGS]) == 0
     printed = capsys.readouterr().out
     psnr = [float(v) for v in re.findall(r"([\d.]+) dB", printed)]
-    assert len(psnr) == 2 and min(psnr) > 30, printed   # real frames, render frames
+    # real frames (what it decodes: fitted to them), render frames (only conditioning, not fitted)
+    assert len(psnr) == 2 and psnr[0] > 30 and psnr[1] > 20, printed
     geometry = ModelFolder.read(train_folder / "scratch").geometry
     assert (geometry.spatial, geometry.temporal, geometry.patch) == (4, 1, 2)
     pipe = load_pipeline(train_folder / "scratch")
@@ -211,6 +212,31 @@ def test_init_then_train_full_then_generate_from_the_trained_folder(train_folder
                  "--trajectory-summary", "4"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--trajectory-summary" in err[0] and not (train_folder / "no_such").exists()
+
+
+@pytest.mark.parametrize("frames", ["real", "real+render"])
+def test_init_fits_the_autoencoder_to_the_real_frames_unless_the_renders_are_asked_for(train_folder, capsys, frames):
+    """What a generated video decodes through is fitted to what it decodes: the seeds' real frames
+    (a render drawn with a ghost once took the components that keep the cube's colour);
+    ``--autoencoder-frames real+render`` rebuilds the models fitted before."""
+    from anchordream_cosmos.init_command import _subsample
+    from anchordream_cosmos.init_command import main as init
+    from anchordream_cosmos.patch_autoencoder import PatchAutoencoder, fit_patch_autoencoder
+
+    manifest = train_manifest(train_folder, f"fit_{frames}", model="unused")
+    out = train_folder / f"fitted_{frames.replace('+', '_')}"
+    flags = [] if frames == "real" else ["--autoencoder-frames", frames]
+    assert init([str(manifest), str(out), *INIT_ARGS, *flags]) == 0
+    assert f"autoencoder, fitted to the {frames} frames:" in capsys.readouterr().out
+    saved = PatchAutoencoder.from_pretrained(out / "vae")
+
+    real, render = _subsample(training_pairs_of(manifest, "rotation_6d"), 2000)
+    expected = fit_patch_autoencoder([real] if frames == "real" else [real, render])
+    torch.testing.assert_close(saved.mean, expected.mean)
+    torch.testing.assert_close(saved.basis, expected.basis)
+    assert saved.config.latents_std == pytest.approx(expected.config.latents_std)
+    other = fit_patch_autoencoder([real, render] if frames == "real" else [real])
+    assert (saved.mean - other.mean).abs().max() > 0.01   # the renders are not the real frames
 
 
 def test_full_training_resumed_matches_one_that_never_stopped(tmp_path, pairs, autoencoder):
