@@ -13,7 +13,7 @@ interrupted run goes on where it stopped (a training from its last checkpoint):
 3. **truth**: each expanded trajectory replayed in Lift (``anchordream-robosuite-replay``): its
    true video and robosuite's segmentation of the robot and the cube;
 4. **models**: per row, ``anchordream-cosmos-init`` (a linear patch autoencoder fitted to the
-   seeds' frames and a from-scratch anchored transformer) then ``anchordream train`` in full
+   seeds' real frames, ``--autoencoder-frames``, and a from-scratch anchored transformer) then ``anchordream train`` in full
    mode on the seeds' (real video, robot-only render) pairs only; rows: ``full`` (render +
    trajectory tokens + text), ``no_render`` (no render channels), ``no_trajectory`` (no
    trajectory tokens); ``--init-model`` trains the full row on from a trained model instead
@@ -95,7 +95,8 @@ def log(message: str) -> None:
 def config(args) -> dict:
     if args.reduced:
         return {"seeds": 2, "per_seed": 1, "truth_per_seed": 1, "size": 64, "every": 4, "evaluate": 2, "steps": 2, "batch": 1,
-                "window": 9, "denoise": 2, "model": ["--layers", "1", "--heads", "2", "--head-dim", "16", "--transformer-patch", "4"],
+                "window": 9, "denoise": 2, "model": ["--layers", "1", "--heads", "2", "--head-dim", "16", "--transformer-patch", "4",
+                                                 "--autoencoder-frames", args.autoencoder_frames],
                 "checkpoint_every": 1, "first_window_share": args.first_window_share, "serial": True,
                 "summary": ["--trajectory-summary", str(args.trajectory_summary)] if args.trajectory_summary else [],
                 "ghost": args.key_state_ghost, "condition": args.condition_frames,
@@ -105,7 +106,8 @@ def config(args) -> dict:
             "model": ["--layers", str(args.layers), "--heads", str(args.heads), "--head-dim", str(args.head_dim),
                       "--transformer-patch", str(args.transformer_patch), "--temporal-patch", str(args.temporal_patch),
                       "--trajectory-features", args.trajectory_features,
-                      *(["--raw-trajectory-features"] if args.raw_trajectory_features else [])],
+                      *(["--raw-trajectory-features"] if args.raw_trajectory_features else []),
+                      "--autoencoder-frames", args.autoencoder_frames],
             "summary": ["--trajectory-summary", str(args.trajectory_summary)] if args.trajectory_summary else [],
             "checkpoint_every": 100, "object_weight": args.object_weight, "first_window_share": args.first_window_share,
             "ghost": args.key_state_ghost, "condition": args.condition_frames, "precision": args.mixed_precision}
@@ -431,6 +433,17 @@ def fit_length(frames: np.ndarray, length: int) -> np.ndarray:
     return np.concatenate([frames, np.repeat(frames[-1:], length - len(frames), axis=0)])
 
 
+def generated_folder(out: Path, c: dict, name: str, row: str, trained: dict) -> Path:
+    """Where the videos that ``name`` (a row or a swap of the ``row`` model) generates are kept: by
+    the model's step and its transformer's weights, so a row trained further (--steps) or made
+    anew with other settings at the same step (another autoencoder fit) generates anew, and by the
+    render and the frames carried between windows."""
+    digest = trained.get("given") or weights_digest(Path(trained["model"]), "the trained model")
+    step = "given" if trained.get("given") else f"step{trained['steps']}"
+    carried = f"-condition{c['condition']}" if c["condition"] != 1 else ""
+    return out / "generated" / f"{name}-{step}-{digest}{variant(c, row)}{carried}"
+
+
 def generate_all(out: Path, c: dict, rows: dict, evaluated: list[dict], trajectories: dict, drawn: dict) -> dict:
     """Generated videos per (row, trajectory), each kept once made (for the model's training step)."""
     import anchordream
@@ -446,11 +459,7 @@ def generate_all(out: Path, c: dict, rows: dict, evaluated: list[dict], trajecto
         backbone = None
         videos[name] = {}
         for i, e in enumerate(evaluated):
-            # by the model's step: a row trained further (--steps) generates anew
-            trained = f"given-{rows[row]['given']}" if rows[row].get("given") else f"step{rows[row]['steps']}"
-            # another start or another render: other videos
-            carried = f"-condition{c['condition']}" if c["condition"] != 1 else ""
-            path = out / "generated" / f"{name}-{trained}{variant(c, row)}{carried}" / f"{e['id']}.safetensors"
+            path = generated_folder(out, c, name, row, rows[row]) / f"{e['id']}.safetensors"
             if not path.is_file() and backbone is None:
                 backbone = anchordream.backbone("cosmos", robot, model=rows[row]["model"], device="cpu",
                                                 safety_checker="none", max_sequence_length=MAX_TEXT)
@@ -805,6 +814,9 @@ def model_line(c: dict, out: Path, full: dict | None = None) -> str:
         line += f"; renders with the key-state ghost (the robot at its next grasp, in blue at {c['ghost']:g})"
     if full and full.get("given"):
         return line + "; given (--full-model), trained with its own settings"
+    flags = c.get("model", [])
+    if not c.get("init") and "--autoencoder-frames" in flags:
+        line += f"; autoencoder fitted to the {flags[flags.index('--autoencoder-frames') + 1]} frames"
     if c.get("init"):
         line += f"; trained on from {c['init']} (--init-model, transformer sha256 {c['init_digest']}...)"
     weight = c.get("object_weight") or 0
@@ -904,6 +916,10 @@ def main(argv=None) -> int:
     parser.add_argument("--trajectory-summary", type=int, default=0, metavar="STEPS",
                         help="anchordream-cosmos-init's flag: the trajectory at this many steps also added, as one "
                              "vector, to the timestep embedding (0: tokens only)")
+    parser.add_argument("--autoencoder-frames", choices=("real", "real+render"), default="real",
+                        help="anchordream-cosmos-init's flag: the autoencoder fitted to the real frames (what it "
+                             "decodes) or to the real and the render frames (every model before 2026-12-25: with "
+                             "the key-state ghost in the renders it loses the cube's red)")
     parser.add_argument("--mixed-precision", choices=("no", "bf16"), default="no",
                         help="train.params.mixed_precision of every row trained: bf16 autocasts the transformer "
                              "(faster on a GPU or a CPU with bf16 instructions: benchmarks/precision.py); its models "

@@ -208,6 +208,28 @@ def test_a_row_trained_on_to_more_steps_keeps_the_warmup_it_began_with(tmp_path)
     assert more["params"]["warmup_steps"] == 130 and more["steps"] == 2300
 
 
+def test_generated_videos_are_kept_by_the_models_weights_not_only_its_step(tmp_path):
+    """A row made anew at the same step (another autoencoder fit, so other weights) must not
+    read the videos the model before it generated."""
+    validity = _validity_module()
+    c = {"condition": 1, "ghost": 1.0, "precision": "bf16"}
+
+    def model(name: str, weights: bytes) -> dict:
+        folder = tmp_path / name / "transformer"
+        folder.mkdir(parents=True)
+        (folder / "diffusion_pytorch_model.safetensors").write_bytes(weights)
+        return {"model": tmp_path / name, "steps": 2300}
+
+    old, new, same = model("old", b"one"), model("new", b"two"), model("again", b"one")
+    folders = [validity.generated_folder(tmp_path, c, "full", "full", m) for m in (old, new, same)]
+    assert folders[0] != folders[1] and folders[0] == folders[2]
+    assert folders[0].name.startswith("full-step2300-") and folders[0].name.endswith("-ghost1-bf16")
+    further = validity.generated_folder(tmp_path, c, "full", "full", {**old, "steps": 2400})
+    assert further != folders[0]
+    given = validity.generated_folder(tmp_path, c, "shuffled", "full", {"model": tmp_path / "x", "given": "abc"})
+    assert given.name == "shuffled-given-abc-ghost1-bf16"
+
+
 def test_two_runs_are_compared_trajectory_by_trajectory_and_other_trajectories_are_refused(tmp_path):
     compare = SCRIPT.with_name("validity_compare.py")
 
