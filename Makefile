@@ -57,8 +57,11 @@ test: setup
 demo: setup
 	$(VENV)/bin/anchordream demo --task lift
 
+# the timing scripts; validity.py, policy.py and consistency.py are measurements of hours, and
+# autoencoder_colour.py, token_reliance.py and validity_compare.py read their outputs (see README)
+TIMINGS     := executors expand generate kinematics load precision render robomimic_osc robosuite_success train
 bench: setup
-	@for b in benchmarks/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+	@for b in $(TIMINGS); do echo "== benchmarks/$$b.py"; $(PY) benchmarks/$$b.py || exit 1; done
 
 clean:
 	rm -rf $(VENV) .venv-upgrade .pytest_cache build *.egg-info
