@@ -74,9 +74,15 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         episodes = read_truth(args.truth)[:args.episodes]
+        vaes = {}
         for model in args.models:
             if not model.exists():
                 raise AnchorDreamError(f"{model} not found; give a model folder or its vae/ folder")
+            try:
+                vaes[model] = load_vae(model)
+            except (OSError, ValueError) as exc:
+                raise AnchorDreamError(f"{model} holds no autoencoder the pipeline can load ({exc}); give a "
+                                       "model folder or its vae/ folder") from exc
     except AnchorDreamError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -93,8 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     print("| autoencoder | frame PSNR | cube PSNR | cube redness | detector finds the cube |")
     print("|---|---|---|---|---|")
     print(f"| none (the truth) | | | {redness(frames)[cube].mean():.1f} | {found(frames):.0%} |")
-    for model in args.models:
-        back = round_trip(load_vae(model), frames)
+    for model, vae in vaes.items():
+        back = round_trip(vae, frames)
         print(f"| {model} | {psnr(back, frames):.1f} dB | {psnr(back[cube], frames[cube]):.1f} dB | "
               f"{redness(back)[cube].mean():.1f} | {found(back):.0%} |")
     return 0
