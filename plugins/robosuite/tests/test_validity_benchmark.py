@@ -145,7 +145,7 @@ def test_the_reduced_benchmark_runs_every_stage_and_measures_the_truth_as_exact(
     assert config["render_key_state_ghost"] == 0.5
     report = (out / "report.md").read_text()
     assert "key-state ghost" in report and "--init-model" in report
-    assert len(list((out / "generated").glob("full-step2-from*-ghost0.5/*.safetensors"))) == len(rows["full"]["curves"])
+    assert len(list((out / "generated").glob("full-step2-*-from*-ghost0.5/*.safetensors"))) == len(rows["full"]["curves"])
     from safetensors.numpy import load_file
 
     for drawn in (out / "renders-ghost0.5").glob("*.safetensors"):
