@@ -51,24 +51,14 @@ def round_trip(vae, frames: np.ndarray, chunk: int = 64) -> np.ndarray:
     return np.concatenate(out)
 
 
-def load_vae(folder: Path):
-    """A model folder's autoencoder (its ``vae/``), or a VAE folder itself, as the pipeline loads it."""
-    from anchordream_cosmos.loading import load_pipeline
-
-    if (folder / "model_index.json").is_file():
-        return load_pipeline(folder).vae.eval()
-    from anchordream_cosmos.patch_autoencoder import PatchAutoencoder
-
-    return PatchAutoencoder.from_pretrained(folder).eval()
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("truth", type=Path, help="a replay folder (index.json, lerobot/, truth/)")
-    parser.add_argument("models", type=Path, nargs="+", help="model folders (or their vae/ folders)")
+    parser.add_argument("models", type=Path, nargs="+", help="model folders (model_index.json, vae/)")
     parser.add_argument("--episodes", type=int, default=50, help="truth episodes read (the first ones)")
     args = parser.parse_args(argv)
     from anchordream.errors import AnchorDreamError
+    from anchordream_cosmos.loading import load_vae
     from anchordream_robosuite.fidelity import ColourDetector
     from anchordream_robosuite.replay import read_truth
 
@@ -76,13 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         episodes = read_truth(args.truth)[:args.episodes]
         vaes = {}
         for model in args.models:
-            if not model.exists():
-                raise AnchorDreamError(f"{model} not found; give a model folder or its vae/ folder")
-            try:
-                vaes[model] = load_vae(model)
-            except (OSError, ValueError) as exc:
-                raise AnchorDreamError(f"{model} holds no autoencoder the pipeline can load ({exc}); give a "
-                                       "model folder or its vae/ folder") from exc
+            vaes[model] = load_vae(model)   # a missing or damaged folder: AnchorDreamError, one line
     except AnchorDreamError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -59,6 +59,7 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
 from anchordream.generation.features import FEATURE_MODES  # noqa: E402
+from anchordream_cosmos.init_command import AUTOENCODER_FRAMES  # noqa: E402
 
 TASK = "Lift"
 PROMPT = "lift the red cube"
@@ -458,8 +459,9 @@ def generate_all(out: Path, c: dict, rows: dict, evaluated: list[dict], trajecto
     for name, row in plan:
         backbone = None
         videos[name] = {}
+        folder = generated_folder(out, c, name, row, rows[row])   # hashes the weights: once a row
         for i, e in enumerate(evaluated):
-            path = generated_folder(out, c, name, row, rows[row]) / f"{e['id']}.safetensors"
+            path = folder / f"{e['id']}.safetensors"
             if not path.is_file() and backbone is None:
                 backbone = anchordream.backbone("cosmos", robot, model=rows[row]["model"], device="cpu",
                                                 safety_checker="none", max_sequence_length=MAX_TEXT)
@@ -916,7 +918,7 @@ def main(argv=None) -> int:
     parser.add_argument("--trajectory-summary", type=int, default=0, metavar="STEPS",
                         help="anchordream-cosmos-init's flag: the trajectory at this many steps also added, as one "
                              "vector, to the timestep embedding (0: tokens only)")
-    parser.add_argument("--autoencoder-frames", choices=("real", "real+render"), default="real",
+    parser.add_argument("--autoencoder-frames", choices=AUTOENCODER_FRAMES, default="real",
                         help="anchordream-cosmos-init's flag: the autoencoder fitted to the real frames (what it "
                              "decodes) or to the real and the render frames (every model before 2026-12-25: with "
                              "the key-state ghost in the renders it loses the cube's red)")

@@ -58,12 +58,11 @@ def load_pipeline(folder: str | Path, *, dtype: torch.dtype = torch.float32, anc
     folder = Path(folder)
     model = ModelFolder.read(folder)
     tcfg = model.transformer
-    vae_loader = VAE_LOADERS[model.vae["_class_name"]]
-    for name, loader in {**WEIGHTED, "vae": vae_loader}.items():
+    for name, loader in WEIGHTED.items():
         check_weights(folder / name, loader)
+    vae = load_vae(folder, dtype=dtype, model=model)
     tokenizer = _load(T5Tokenizer, folder / "tokenizer")
     text_encoder = _load_weights(T5EncoderModel, folder / "text_encoder", dtype=dtype).eval()
-    vae = _load_weights(_class(vae_loader), folder / "vae", torch_dtype=dtype, low_cpu_mem_usage=True).eval()
     scheduler = _load(FlowMatchEulerDiscreteScheduler, folder / "scheduler")
     if tcfg["_class_name"] == "CosmosTransformer3DModel":
         stock = _load_weights(CosmosTransformer3DModel, folder / "transformer", torch_dtype=dtype,
@@ -75,6 +74,15 @@ def load_pipeline(folder: str | Path, *, dtype: torch.dtype = torch.float32, anc
         transformer = _load_weights(AnchoredCosmosTransformer3DModel, folder / "transformer",
                                     torch_dtype=dtype, low_cpu_mem_usage=True).eval()
     return AnchoredVideo2WorldPipeline(text_encoder, tokenizer, transformer, vae, scheduler)
+
+
+def load_vae(folder: str | Path, *, dtype: torch.dtype = torch.float32, model: ModelFolder | None = None):
+    """A model folder's autoencoder alone (its ``vae/``, from safetensors), as :func:`load_pipeline`
+    loads it: for what only encodes and decodes."""
+    folder = Path(folder)
+    loader = VAE_LOADERS[(model or ModelFolder.read(folder)).vae["_class_name"]]
+    check_weights(folder / "vae", loader)
+    return _load_weights(_class(loader), folder / "vae", torch_dtype=dtype, low_cpu_mem_usage=True).eval()
 
 
 def load_safety_checker(choice: str):
