@@ -105,12 +105,13 @@ def labels(c: dict) -> dict[str, str]:
 
 def config(args) -> dict:
     if args.reduced:
-        return {"seeds": 1, "per_seed": 1, "more_seeds": 1, "size": 64, "every": 4, "steps": 2, "batch": 2,
+        return {"seeds": 1, "per_seed": 1, "more_seeds": 1, "size": 64, "every": 4, "steps": args.steps or 2, "batch": 2,
                 "save_every": 1, "episodes": 1, "videos": 1, "max_seconds": 2.0, "model": None,
                 "denoise": 1, "placement_range": 0.1, "serial": True, "video": ENCODINGS[args.video_encoding],
                 "train_seeds": list(dict.fromkeys(args.train_seeds))}
+    steps = args.steps or 4000
     return {"seeds": args.seeds, "per_seed": args.per_seed, "more_seeds": args.more_seeds, "size": 96, "every": 4,
-            "steps": args.steps, "batch": args.batch, "save_every": max(args.steps // 4, 1),
+            "steps": steps, "batch": args.batch, "save_every": max(steps // 4, 1),
             "episodes": args.episodes, "videos": args.videos, "max_seconds": 15.0,
             "model": str(args.model) if args.model else "demo", "denoise": 20, "placement_range": 0.1,
             "video": ENCODINGS[args.video_encoding], "train_seeds": list(dict.fromkeys(args.train_seeds))}
@@ -486,49 +487,84 @@ def policy_folder(out: Path, row: str, seed: int) -> Path:
     return out / "policies" / row / f"seed-{seed}"
 
 
+def trained_step(output: Path) -> int:
+    """The step of a training's last checkpoint (0 when it saved none)."""
+    state = output / "checkpoints" / "last" / "training_state" / "training_step.json"
+    return json.loads(state.read_text())["step"] if state.is_file() else 0
+
+
+def rollouts_file(folder: Path, steps: int) -> Path:
+    """The rollouts of one training's checkpoint at ``steps`` (a training may be taken further,
+    so each checkpoint has its own)."""
+    return folder / f"rollouts-{steps:06d}.json"
+
+
+def _adopt_legacy(folder: Path, output: Path, timing: Path) -> None:
+    """Name the rollouts and time of a folder written before trainings could be taken further
+    (``rollouts.json``, a bare ``seconds``) by the step it had reached, the only step it held."""
+    reached = trained_step(output)
+    legacy = folder / "rollouts.json"
+    if legacy.is_file() and reached:
+        legacy.rename(rollouts_file(folder, reached))
+    if timing.is_file() and "at" not in (kept := json.loads(timing.read_text())) and reached:
+        timing.write_text(json.dumps({"seconds": kept["seconds"], "at": {str(reached): kept["seconds"]}}))
+
+
 def train(out: Path, c: dict, row: str, seed: int, dataset: Path) -> dict:
     """``lerobot-train`` on ``dataset`` to ``c['steps']`` with training seed ``seed``, from its last
-    checkpoint when there is one."""
+    checkpoint when there is one: a training kept at fewer steps is taken further (ACT's
+    learning rate is constant, so 3000 steps and then 7000 more is one 10000-step training, but
+    for the batch order after the resume), and its ``seconds`` are the wall time of all its
+    sittings up to ``c['steps']``."""
     folder = policy_folder(out, row, seed)
     folder.mkdir(parents=True, exist_ok=True)
     output = folder / "train"
-    final = output / "checkpoints" / f"{c['steps']:06d}" / "pretrained_model"
+    steps = c["steps"]
+    final = output / "checkpoints" / f"{steps:06d}" / "pretrained_model"
     timing = folder / "train_time.json"
-    seconds = json.loads(timing.read_text())["seconds"] if timing.is_file() else 0.0
-    if kept := interrupted_seconds(folder, output):   # a killed sitting's time, up to the checkpoint it kept
-        seconds += kept
-        timing.write_text(json.dumps({"seconds": seconds}))
-    if not final.is_dir():
+    _adopt_legacy(folder, output, timing)
+    kept = json.loads(timing.read_text()) if timing.is_file() else {"seconds": 0.0, "at": {}}
+    if lost := interrupted_seconds(folder, output):   # a killed sitting's time, up to the checkpoint it kept
+        kept["seconds"] += lost
+        timing.write_text(json.dumps(kept))
+    if final.is_dir():
+        return {"checkpoint": str(final), "steps": steps, "seconds": kept["at"].get(str(steps), kept["seconds"])}
+    reached = trained_step(output)
+    if reached > steps:
+        raise SystemExit(f"{folder} was trained to {reached} steps and kept no checkpoint at {steps}: "
+                         f"give --steps {reached} (or a step it kept), or another --out")
+    freq = [f"--steps={steps}", f"--save_freq={c['save_every']}", f"--log_freq={max(steps // 20, 1)}"]
+    if reached:
         last = output / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
-        if last.is_file():
-            cmd = [BIN / "lerobot-train", f"--config_path={last}", "--resume=true"]
-        else:
-            shutil.rmtree(output, ignore_errors=True)   # a start that saved no checkpoint
-            cmd = [BIN / "lerobot-train", f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
-                   *POLICY, f"--seed={seed}", f"--steps={c['steps']}", f"--batch_size={c['batch']}", f"--save_freq={c['save_every']}",
-                   f"--log_freq={max(c['steps'] // 20, 1)}", _no_tracker(), f"--output_dir={output}"]
-        (folder / SITTING).write_text(json.dumps({"started": time.time()}))
-        started = time.perf_counter()
-        run(cmd, folder / "train.log")
-        seconds += time.perf_counter() - started
-        timing.write_text(json.dumps({"seconds": seconds}))
-        (folder / SITTING).unlink()
-        log(f"{row} seed {seed}: trained to {c['steps']} steps ({seconds:.0f} s in all)")
-    return {"checkpoint": str(final), "steps": c["steps"], "seconds": seconds}
+        cmd = [BIN / "lerobot-train", f"--config_path={last}", "--resume=true", *freq]
+        log(f"{row} seed {seed}: from its checkpoint at step {reached} to {steps}")
+    else:
+        shutil.rmtree(output, ignore_errors=True)   # a start that saved no checkpoint
+        cmd = [BIN / "lerobot-train", f"--dataset.repo_id=local/{dataset.name}", f"--dataset.root={dataset}",
+               *POLICY, f"--seed={seed}", f"--batch_size={c['batch']}", *freq, _no_tracker(), f"--output_dir={output}"]
+    (folder / SITTING).write_text(json.dumps({"started": time.time()}))
+    started = time.perf_counter()
+    run(cmd, folder / f"train-{steps:06d}.log" if reached else folder / "train.log")
+    kept["seconds"] += time.perf_counter() - started
+    kept["at"][str(steps)] = kept["seconds"]
+    timing.write_text(json.dumps(kept))
+    (folder / SITTING).unlink()
+    log(f"{row} seed {seed}: trained to {steps} steps ({kept['seconds']:.0f} s in all)")
+    return {"checkpoint": str(final), "steps": steps, "seconds": kept["seconds"]}
 
 
 def rollouts(out: Path, c: dict, row: str, seed: int, checkpoint: str) -> dict:
     folder = policy_folder(out, row, seed)
-    done = folder / "rollouts.json"
+    done = rollouts_file(folder, c["steps"])
     if done.is_file():
         return json.loads(done.read_text())
     from anchordream_robosuite.policy import rollout
 
     started = time.perf_counter()
     result = rollout(checkpoint, TASK, seeds=list(range(EVAL_SEED, EVAL_SEED + c["episodes"])),
-                     placement_range=c["placement_range"], videos=c["videos"], out=folder / "rollouts",
+                     placement_range=c["placement_range"], videos=c["videos"], out=done.with_suffix(""),
                      max_seconds=c["max_seconds"], log=lambda line: log(f"{row} seed {seed}: {line}"))
-    summary = {"successes": [bool(s) for s in result.successes], "seeds": list(result.seeds),
+    summary = {"checkpoint": checkpoint, "successes": [bool(s) for s in result.successes], "seeds": list(result.seeds),
                "videos": [str(p) for p in result.videos], "seconds": time.perf_counter() - started}
     done.write_text(json.dumps(summary, indent=1))
     return summary
@@ -622,7 +658,7 @@ def sheets(out: Path, c: dict, table: dict) -> None:
     for row, r in table.items():
         if r["videos"]:
             frames, _ = read_video(r["videos"][0])
-            done = json.loads((policy_folder(out, row, c["train_seeds"][0]) / "rollouts.json").read_text())
+            done = json.loads(rollouts_file(policy_folder(out, row, c["train_seeds"][0]), c["steps"]).read_text())
             verdict = "success" if done["successes"][0] else "failure"
             contact_sheet(frames, out / f"rollouts_{row}.png", columns=10, max_frames=20,
                           title=f"{labels(c)[row]}: rollout seed {done['seeds'][0]}, {verdict}")
@@ -634,7 +670,9 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, default=10, help="seed demos of rows seeds, truth and synthetic")
     parser.add_argument("--per-seed", type=int, default=10, help="expanded trajectories per seed demo")
     parser.add_argument("--more-seeds", type=int, default=100, help="further recorded demos of the more_seeds row")
-    parser.add_argument("--steps", type=int, default=4000, help="training steps of every row")
+    parser.add_argument("--steps", type=int, default=None,
+                        help="training steps of every row (default 4000, 2 with --reduced); a row trained to fewer "
+                             "is taken further from its last checkpoint, and each step count keeps its own rollouts")
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--episodes", type=int, default=50, help="rollouts per row")
     parser.add_argument("--videos", type=int, default=3, help="rollout videos kept per row")

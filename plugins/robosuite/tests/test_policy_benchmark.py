@@ -28,10 +28,10 @@ SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "policy.py"
 ROWS = ("seeds", "truth", "synthetic", "hybrid", "true_cube", "more_seeds")
 
 
-def _run(out: Path) -> subprocess.CompletedProcess:
+def _run(out: Path, *more: str) -> subprocess.CompletedProcess:
     if not Path(sys.executable).with_name("lerobot-train").is_file():
         pytest.skip("lerobot-train is not installed")
-    return subprocess.run([sys.executable, str(SCRIPT), "--reduced", "--out", str(out)], capture_output=True,
+    return subprocess.run([sys.executable, str(SCRIPT), "--reduced", "--out", str(out), *more], capture_output=True,
                           text=True, timeout=900, env={**os.environ, "ANCHORDREAM_PROGRESS": "0"})
 
 
@@ -97,6 +97,26 @@ def test_the_reduced_policy_benchmark_trains_and_rolls_out_every_row_in_one_acti
     assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
     assert "lerobot-train" not in again.stdout and f"Lift seed {100_000}" not in again.stdout
     assert json.loads((out / "results.json").read_text())["rows"] == rows
+
+    # more steps take a row's training further from its last checkpoint (not from scratch),
+    # and roll the new checkpoint out on its own: the rollouts at 2 steps stay as they were
+    folder = out / "policies" / "seeds" / "seed-0"
+    at_two = json.loads((folder / "rollouts-000002.json").read_text())
+    further = _run(out, "--steps", "3", "--rows", "seeds")
+    assert further.returncode == 0, further.stdout[-3000:] + further.stderr[-3000:]
+    assert "from its checkpoint at step 2 to 3" in further.stdout
+    resumed = json.loads((folder / "train" / "checkpoints" / "000003" / "pretrained_model" / "train_config.json").read_text())
+    assert resumed["resume"] is True and resumed["steps"] == 3 and resumed["seed"] == 0
+    assert json.loads((folder / "rollouts-000002.json").read_text()) == at_two
+    at_three = json.loads((folder / "rollouts-000003.json").read_text())
+    assert at_three["checkpoint"].endswith("000003/pretrained_model") and Path(at_three["videos"][0]).is_file()
+    times = json.loads((folder / "train_time.json").read_text())
+    assert 0 < times["at"]["2"] < times["at"]["3"] == times["seconds"]
+    assert json.loads((out / "results.json").read_text())["rows"]["seeds"]["steps"] == 3
+    # and fewer steps than a training went to read its kept checkpoint, rollouts and time at that step
+    back = _run(out, "--steps", "2", "--rows", "seeds")
+    assert back.returncode == 0 and "lerobot-train" not in back.stdout
+    assert json.loads((out / "results.json").read_text())["rows"]["seeds"]["train_seconds"] == times["at"]["2"]
 
 
 def test_wilson_intervals_match_scipys():
@@ -200,3 +220,24 @@ def test_a_folder_of_one_training_per_row_is_refused_with_what_to_move(tmp_path)
     (tmp_path / "policies" / "seeds" / "train").mkdir(parents=True)
     with pytest.raises(SystemExit, match="move its contents into .*seeds/seed-0"):
         policy_folder(tmp_path, "seeds", 0)
+
+
+def test_a_folder_from_before_further_training_names_its_rollouts_and_time_by_its_step(tmp_path):
+    """A training folder written when each kept one checkpoint's rollouts (``rollouts.json``, a bare
+    ``seconds``) is read as the step its last checkpoint reached; asking for fewer steps than it
+    went to, with no checkpoint kept there, is refused with what to give."""
+    sys.path.insert(0, str(SCRIPT.parent))
+    from policy import _adopt_legacy, rollouts_file, train
+
+    folder = tmp_path / "policies" / "seeds" / "seed-0"
+    state = folder / "train" / "checkpoints" / "last" / "training_state" / "training_step.json"
+    state.parent.mkdir(parents=True)
+    state.write_text(json.dumps({"step": 3000}))
+    (folder / "rollouts.json").write_text(json.dumps({"successes": [True]}))
+    (folder / "train_time.json").write_text(json.dumps({"seconds": 795.0}))
+    _adopt_legacy(folder, folder / "train", folder / "train_time.json")
+    assert not (folder / "rollouts.json").exists()
+    assert json.loads(rollouts_file(folder, 3000).read_text()) == {"successes": [True]}
+    assert json.loads((folder / "train_time.json").read_text()) == {"seconds": 795.0, "at": {"3000": 795.0}}
+    with pytest.raises(SystemExit, match="trained to 3000 steps and kept no checkpoint at 1000: give --steps 3000"):
+        train(tmp_path, {"steps": 1000, "save_every": 250, "batch": 8}, "seeds", 0, tmp_path / "dataset")
