@@ -7,7 +7,7 @@
 On robosuite Lift (the cube within +-10 cm, agentview at 96x96, 5 fps: what the Lift video
 model was trained on), every stage through the project's own commands, each kept once done
 so that an interrupted run goes on where it stopped (a training from its last checkpoint, a
-finished row's rollouts kept):
+finished row's rollouts kept, per step count):
 
 1. **record**: ``--seeds + --more-seeds`` scripted demos (episode seeds 0, 1, ...); the
    first ``--seeds`` are the seed demos, all of them the ``more_seeds`` row;
@@ -36,6 +36,9 @@ finished row's rollouts kept):
 6. **train**: ``lerobot-train --policy.type=act`` with the same steps, hyperparameters and
    seeds for every row (:data:`POLICY`), once per ``--train-seeds`` seed (one training of a
    row is one draw: its success moved by 15 points or more between draws), checkpoints resumable;
+   a larger ``--steps`` takes a kept training further from its last checkpoint (at 3000 steps of
+   batch 8 the truth row's frames are seen 6 times, the seeds' 88: the rows need different
+   lengths to be compared fairly, and the same training goes on rather than starting again);
 7. **rollouts**: each of a row's policies drives the Panda in Lift under robosuite's joint
    position controller (:func:`anchordream_robosuite.policy.rollout`) from the same
    ``--episodes`` held-out initial states (episode seeds from :data:`EVAL_SEED`), success as
