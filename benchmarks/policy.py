@@ -595,6 +595,30 @@ def pooled(per_seed: dict[int, list[bool]]) -> dict:
             "per_seed": {str(seed): {"success": w, "n": len(per_seed[seed])} for seed, w in wins.items()}}
 
 
+def paired(a: dict[int, dict], b: dict[int, dict]) -> dict:
+    """Two rows on the same held-out scenes, pair by pair: how many scenes (over the training
+    seeds both have) only ``a``'s policy solves, how many only ``b``'s, and McNemar's exact
+    two-sided p (a binomial test of the discordant pairs at 1/2). Every row is rolled out from the
+    same initial states, so this sees a difference the rows' separate intervals can hide."""
+    from scipy.stats import binomtest
+
+    only_a = only_b = 0
+    for seed in sorted(set(a) & set(b)):
+        theirs = dict(zip(b[seed]["seeds"], b[seed]["successes"]))
+        for scene, won in zip(a[seed]["seeds"], a[seed]["successes"]):
+            if scene in theirs and bool(won) != bool(theirs[scene]):
+                only_a, only_b = only_a + bool(won), only_b + bool(theirs[scene])
+    n = only_a + only_b
+    return {"only_a": only_a, "only_b": only_b, "p": binomtest(only_a, n).pvalue if n else 1.0}
+
+
+def comparisons(rows: list[str]) -> list[tuple[str, str]]:
+    """The row pairs the report sets side by side: every row against the seeds, and the synthetic
+    rows against the truth."""
+    out = [(row, "seeds") for row in rows if row != "seeds" and "seeds" in rows]
+    return out + [(row, "truth") for row in rows if row in ("synthetic", *COMPOSED_ROWS) and "truth" in rows]
+
+
 def goals(table: dict) -> list[tuple[str, bool | None, str]]:
     out = []
     if {"seeds", "truth"} <= set(table):
@@ -623,7 +647,7 @@ def quality_line(q: dict, name: str = "synthetic") -> str:
             f"{cm('first', t)} / {cm('grasp', t)} / {cm('end', t)} cm.")
 
 
-def report(out: Path, c: dict, rows: dict, timings: dict, quality: dict[str, dict]) -> str:
+def report(out: Path, c: dict, rows: dict, timings: dict, quality: dict[str, dict], pairs: dict[str, dict]) -> str:
     names = labels(c)
     lines = [f"# Does synthetic data help a policy? robosuite {TASK}", "",
              f"ACT (`{' '.join(POLICY)}`), {c['steps']} steps of batch {c['batch']} on every row, trained once "
@@ -644,6 +668,12 @@ def report(out: Path, c: dict, rows: dict, timings: dict, quality: dict[str, dic
     if (out / "rows_frames.png").is_file():
         lines += ["", "One trajectory as the truth, hybrid and synthetic rows train on it:", "",
                   "![truth / hybrid / synthetic](rows_frames.png)"]
+    if pairs:
+        lines += ["", "Paired on the same held-out scenes (and training seeds): the scenes only one row's policy "
+                  "solves, and McNemar's exact p:", "", "| rows | only the first | only the second | p |", "|---|---|---|---|"]
+        for key, d in pairs.items():
+            a, b = key.split(" vs ")
+            lines.append(f"| {a} vs {b} | {d['only_a']} | {d['only_b']} | {d['p']:.3f} |")
     lines += ["", "## Goals", ""]
     for text, met, detail in goals(rows):
         lines.append(f"- {'MET' if met else 'MISSED'}: {text} ({detail})")
@@ -737,13 +767,15 @@ def main(argv=None) -> int:
                       "steps": c["steps"], "train_seconds": sum(trained[row, s]["seconds"] for s in seeds),
                       "rollout_seconds": sum(done[row, s]["seconds"] for s in seeds),
                       "videos": [v for s in seeds for v in done[row, s]["videos"]], "dataset": str(made[row])}
+    pairs = {f"{a} vs {b}": paired({s: done[a, s] for s in seeds}, {s: done[b, s] for s in seeds})
+             for a, b in comparisons(rows)}
     sheets(out, c, table)
     (out / "results.json").write_text(json.dumps({"config": c, "policy": POLICY, "rows": table,
                                                   "synthetic_vs_truth": quality.get("synthetic"),
                                                   "hybrid_vs_truth": quality.get("hybrid"),
-                                                  "true_cube_vs_truth": quality.get("true_cube"), "goals": goals(table)},
+                                                  "true_cube_vs_truth": quality.get("true_cube"), "paired": pairs, "goals": goals(table)},
                                                  indent=1))
-    text = report(out, c, table, timings, quality)
+    text = report(out, c, table, timings, quality, pairs)
     (out / "report.md").write_text(text)
     print(text)
     return 0

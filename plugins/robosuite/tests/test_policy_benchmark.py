@@ -76,6 +76,7 @@ def test_the_reduced_policy_benchmark_trains_and_rolls_out_every_row_in_one_acti
     assert [s["source"] for s in sources] == ["seed", "synthetic"]
     report = (out / "report.md").read_text()
     assert "| row | episodes (frames) | success | Wilson 95% |" in report and "## Goals" in report
+    assert "| truth vs seeds |" in report and set(results["paired"]) >= {"truth vs seeds", "synthetic vs truth"}
     # the synthetic episodes measured against the truth replay of the same trajectory; the truth
     # itself through the colour detector is off by the detector's own error only
     quality = results["synthetic_vs_truth"]
@@ -241,3 +242,28 @@ def test_a_folder_from_before_further_training_names_its_rollouts_and_time_by_it
     assert json.loads((folder / "train_time.json").read_text()) == {"seconds": 795.0, "at": {"3000": 795.0}}
     with pytest.raises(SystemExit, match="trained to 3000 steps and kept no checkpoint at 1000: give --steps 3000"):
         train(tmp_path, {"steps": 1000, "save_every": 250, "batch": 8}, "seeds", 0, tmp_path / "dataset")
+
+
+def test_rows_are_paired_scene_by_scene_with_mcnemars_exact_test():
+    """Discordant scenes counted within each training seed (a scene only one row's policy solves),
+    and McNemar's exact p checked against the binomial sum written out (20 against 5: 0.0041)."""
+    import math
+
+    sys.path.insert(0, str(SCRIPT.parent))
+    from policy import comparisons, paired
+
+    def rollouts(wins):
+        return {"seeds": list(range(100, 100 + len(wins))), "successes": wins}
+
+    a = {0: rollouts([True, True, False, False]), 1: rollouts([True, False, True, True])}
+    b = {0: rollouts([True, False, True, False]), 1: rollouts([False, False, False, True]), 2: rollouts([True] * 4)}
+    d = paired(a, b)
+    assert (d["only_a"], d["only_b"]) == (3, 1)       # seed 0: one each; seed 1: two for a; seed 2 unpaired
+    assert d["p"] == pytest.approx(2 * sum(math.comb(4, k) for k in range(2)) / 2 ** 4)
+    big = paired({0: rollouts([True] * 20 + [False] * 5)}, {0: rollouts([False] * 20 + [True] * 5)})
+    exact = min(1.0, 2 * sum(math.comb(25, k) for k in range(6)) / 2 ** 25)
+    assert (big["only_a"], big["only_b"]) == (20, 5) and big["p"] == pytest.approx(exact) and round(exact, 4) == 0.0041
+    assert paired(a, a) == {"only_a": 0, "only_b": 0, "p": 1.0}
+    assert comparisons(["seeds", "truth", "synthetic", "hybrid"]) == [
+        ("truth", "seeds"), ("synthetic", "seeds"), ("hybrid", "seeds"), ("synthetic", "truth"), ("hybrid", "truth")]
+    assert comparisons(["truth"]) == []
