@@ -510,7 +510,7 @@ def _adopt_legacy(folder: Path, output: Path, timing: Path) -> None:
     if legacy.is_file() and reached:
         legacy.rename(rollouts_file(folder, reached))
     if timing.is_file() and "at" not in (kept := json.loads(timing.read_text())) and reached:
-        timing.write_text(json.dumps({"seconds": kept["seconds"], "at": {str(reached): kept["seconds"]}}))
+        atomic.write_json(timing, {"seconds": kept["seconds"], "at": {str(reached): kept["seconds"]}})
 
 
 def train(out: Path, c: dict, row: str, seed: int, dataset: Path) -> dict:
@@ -529,7 +529,7 @@ def train(out: Path, c: dict, row: str, seed: int, dataset: Path) -> dict:
     kept = json.loads(timing.read_text()) if timing.is_file() else {"seconds": 0.0, "at": {}}
     if lost := interrupted_seconds(folder, output):   # a killed sitting's time, up to the checkpoint it kept
         kept["seconds"] += lost
-        timing.write_text(json.dumps(kept))
+        atomic.write_json(timing, kept)
     if final.is_dir():
         return {"checkpoint": str(final), "steps": steps, "seconds": kept["at"].get(str(steps), kept["seconds"])}
     reached = trained_step(output)
@@ -550,7 +550,7 @@ def train(out: Path, c: dict, row: str, seed: int, dataset: Path) -> dict:
     run(cmd, folder / f"train-{steps:06d}.log" if reached else folder / "train.log")
     kept["seconds"] += time.perf_counter() - started
     kept["at"][str(steps)] = kept["seconds"]
-    timing.write_text(json.dumps(kept))
+    atomic.write_json(timing, kept)
     (folder / SITTING).unlink()
     log(f"{row} seed {seed}: trained to {steps} steps ({kept['seconds']:.0f} s in all)")
     return {"checkpoint": str(final), "steps": steps, "seconds": kept["seconds"]}
@@ -569,7 +569,7 @@ def rollouts(out: Path, c: dict, row: str, seed: int, checkpoint: str) -> dict:
                      max_seconds=c["max_seconds"], log=lambda line: log(f"{row} seed {seed}: {line}"))
     summary = {"checkpoint": checkpoint, "successes": [bool(s) for s in result.successes], "seeds": list(result.seeds),
                "videos": [str(p) for p in result.videos], "seconds": time.perf_counter() - started}
-    done.write_text(json.dumps(summary, indent=1))
+    atomic.write_json(done, summary)
     return summary
 
 
@@ -671,9 +671,7 @@ def report(out: Path, c: dict, rows: dict, timings: dict, quality: dict[str, dic
     if pairs:
         lines += ["", "Paired on the same held-out scenes (and training seeds): the scenes only one row's policy "
                   "solves, and McNemar's exact p:", "", "| rows | only the first | only the second | p |", "|---|---|---|---|"]
-        for key, d in pairs.items():
-            a, b = key.split(" vs ")
-            lines.append(f"| {a} vs {b} | {d['only_a']} | {d['only_b']} | {d['p']:.3f} |")
+        lines += [f"| {key} | {d['only_a']} | {d['only_b']} | {d['p']:.3f} |" for key, d in pairs.items()]
     lines += ["", "## Goals", ""]
     for text, met, detail in goals(rows):
         lines.append(f"- {'MET' if met else 'MISSED'}: {text} ({detail})")
