@@ -612,6 +612,11 @@ def paired(a: dict[int, dict], b: dict[int, dict]) -> dict:
     return {"only_a": only_a, "only_b": only_b, "p": binomtest(only_a, n).pvalue if n else 1.0}
 
 
+def p_value(p: float) -> str:
+    """A p for the report: three decimals, or where it is smaller two significant figures (never '0.000')."""
+    return f"{p:.3f}" if p >= 0.001 else f"{p:.1e}"
+
+
 def comparisons(rows: list[str]) -> list[tuple[str, str]]:
     """The row pairs the report sets side by side: every row against the seeds, and the synthetic
     rows against the truth."""
@@ -671,7 +676,7 @@ def report(out: Path, c: dict, rows: dict, timings: dict, quality: dict[str, dic
     if pairs:
         lines += ["", "Paired on the same held-out scenes (and training seeds): the scenes only one row's policy "
                   "solves, and McNemar's exact p:", "", "| rows | only the first | only the second | p |", "|---|---|---|---|"]
-        lines += [f"| {key} | {d['only_a']} | {d['only_b']} | {d['p']:.3f} |" for key, d in pairs.items()]
+        lines += [f"| {key} | {d['only_a']} | {d['only_b']} | {p_value(d['p'])} |" for key, d in pairs.items()]
     lines += ["", "## Goals", ""]
     for text, met, detail in goals(rows):
         lines.append(f"- {'MET' if met else 'MISSED'}: {text} ({detail})")
@@ -768,13 +773,13 @@ def main(argv=None) -> int:
     pairs = {f"{a} vs {b}": paired({s: done[a, s] for s in seeds}, {s: done[b, s] for s in seeds})
              for a, b in comparisons(rows)}
     sheets(out, c, table)
-    (out / "results.json").write_text(json.dumps({"config": c, "policy": POLICY, "rows": table,
-                                                  "synthetic_vs_truth": quality.get("synthetic"),
-                                                  "hybrid_vs_truth": quality.get("hybrid"),
-                                                  "true_cube_vs_truth": quality.get("true_cube"), "paired": pairs, "goals": goals(table)},
-                                                 indent=1))
+    atomic.write_json(out / "results.json", {"config": c, "policy": POLICY, "rows": table,
+                                             "synthetic_vs_truth": quality.get("synthetic"),
+                                             "hybrid_vs_truth": quality.get("hybrid"),
+                                             "true_cube_vs_truth": quality.get("true_cube"), "paired": pairs,
+                                             "goals": goals(table)})
     text = report(out, c, table, timings, quality, pairs)
-    (out / "report.md").write_text(text)
+    atomic.write_text(out / "report.md", text)
     print(text)
     return 0
 

@@ -250,7 +250,7 @@ def test_rows_are_paired_scene_by_scene_with_mcnemars_exact_test():
     import math
 
     sys.path.insert(0, str(SCRIPT.parent))
-    from policy import comparisons, paired
+    from policy import comparisons, p_value, paired
 
     def rollouts(wins):
         return {"seeds": list(range(100, 100 + len(wins))), "successes": wins}
@@ -267,3 +267,4 @@ def test_rows_are_paired_scene_by_scene_with_mcnemars_exact_test():
     assert comparisons(["seeds", "truth", "synthetic", "hybrid"]) == [
         ("truth", "seeds"), ("synthetic", "seeds"), ("hybrid", "seeds"), ("synthetic", "truth"), ("hybrid", "truth")]
     assert comparisons(["truth"]) == []
+    assert (p_value(0.665), p_value(0.004), p_value(9.85e-05)) == ("0.665", "0.004", "9.8e-05")
