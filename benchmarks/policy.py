@@ -618,10 +618,12 @@ def p_value(p: float) -> str:
 
 
 def comparisons(rows: list[str]) -> list[tuple[str, str]]:
-    """The row pairs the report sets side by side: every row against the seeds, and the synthetic
-    rows against the truth."""
+    """The row pairs the report sets side by side: every row against the seeds, the synthetic
+    rows against the truth, and each composed row against the synthetic row it changes one part
+    of (what that part, the truth's cube or robot, is worth to the policy)."""
     out = [(row, "seeds") for row in rows if row != "seeds" and "seeds" in rows]
-    return out + [(row, "truth") for row in rows if row in ("synthetic", *COMPOSED_ROWS) and "truth" in rows]
+    out += [(row, "truth") for row in rows if row in ("synthetic", *COMPOSED_ROWS) and "truth" in rows]
+    return out + [(row, "synthetic") for row in rows if row in COMPOSED_ROWS and "synthetic" in rows]
 
 
 def goals(table: dict) -> list[tuple[str, bool | None, str]]:

@@ -265,6 +265,8 @@ def test_rows_are_paired_scene_by_scene_with_mcnemars_exact_test():
     assert (big["only_a"], big["only_b"]) == (20, 5) and big["p"] == pytest.approx(exact) and round(exact, 4) == 0.0041
     assert paired(a, a) == {"only_a": 0, "only_b": 0, "p": 1.0}
     assert comparisons(["seeds", "truth", "synthetic", "hybrid"]) == [
-        ("truth", "seeds"), ("synthetic", "seeds"), ("hybrid", "seeds"), ("synthetic", "truth"), ("hybrid", "truth")]
+        ("truth", "seeds"), ("synthetic", "seeds"), ("hybrid", "seeds"), ("synthetic", "truth"), ("hybrid", "truth"),
+        ("hybrid", "synthetic")]
+    assert comparisons(["truth", "true_cube"]) == [("true_cube", "truth")]   # no synthetic row to set it against
     assert comparisons(["truth"]) == []
     assert (p_value(0.665), p_value(0.004), p_value(9.85e-05)) == ("0.665", "0.004", "9.8e-05")
